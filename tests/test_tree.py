@@ -127,12 +127,21 @@ def test_complete_map_rendered_from_originals(world: OccupancyGrid) -> None:
     tree = MergeTree(Oracle(truth), always_ok)
     tree.update_many(maps)
     result = tree.complete("r0")
-    # every known cell of every robot lands on the same value in the complete map
+    # every wall cell of every robot is drawn: a wall of the complete map lies within half
+    # a cell diagonal of its centre (the cell it falls in, or the one whose centre falls in it)
+    out = result.grid
+    reach = out.resolution * np.sqrt(0.5) * (1 + 1e-6)
     for robot, grid in maps.items():
         rows, cols = np.nonzero(grid.data == 100)
-        pts = (result.transforms[robot] @ Pose2()).apply(grid.cell_centers(rows, cols))
-        cells = result.grid.world_to_cell(pts)
-        assert (result.grid.data[cells[:, 0], cells[:, 1]] == 100).mean() > 0.999
+        pts = result.transforms[robot].apply(grid.cell_centers(rows, cols))
+        cells = out.world_to_cell(pts)
+        drawn = np.zeros(len(pts), bool)
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                r, c = cells[:, 0] + dr, cells[:, 1] + dc
+                near = np.linalg.norm(out.cell_centers(r, c) - pts, axis=1) <= reach
+                drawn |= near & (out.data[r, c] == 100)
+        assert drawn.all()
 
 
 @pytest.mark.parametrize("n", [2, 3, 4, 5, 6, 7, 8, 12])

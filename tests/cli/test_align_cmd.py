@@ -9,29 +9,17 @@ from pathlib import Path
 
 import pytest
 
-from mrgs.bench.pairs import rotated_copy
 from mrgs.cli.fuse_cmd import parse_transform
 from mrgs.cli.main import main
 from mrgs.errors import ConfigError
 from mrgs.geometry import Pose2
-from mrgs.grid import CellBounds, OccupancyGrid
+from mrgs.grid import OccupancyGrid
 from mrgs.io.mapfile import load_map, save_map
 
 
 @pytest.fixture
-def maps(data_file: Callable[[str], Path], tmp_path: Path) -> tuple[Path, Path, Pose2]:
-    intel = load_map(data_file("mrgs_multirobot/final_maps_pgm/intel_inner.yaml"))
-    box = intel.known_bounds()
-    assert box is not None
-    a = intel.window(CellBounds(box.row0 + 100, box.row0 + 450, box.col0 + 100,
-                                box.col0 + 450))
-    part = intel.window(CellBounds(box.row0 + 200, box.row0 + 500, box.col0 + 150,
-                                   box.col0 + 450))
-    b, truth = rotated_copy(part, math.radians(-100.0), Pose2(3.0, 4.0, 0.7))
-    pa, pb = tmp_path / "a.yaml", tmp_path / "b.yaml"
-    save_map(a, pa)
-    save_map(b, pb)
-    return pa, pb, truth
+def maps(map_pair: Callable[[float, Pose2], tuple[Path, Path, Pose2]]) -> tuple[Path, Path, Pose2]:
+    return map_pair(-100.0, Pose2(3.0, 4.0, 0.7))
 
 
 def test_align_json(maps: tuple[Path, Path, Pose2], capsys: pytest.CaptureFixture[str]) -> None:

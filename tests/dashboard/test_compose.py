@@ -43,10 +43,9 @@ def test_same_cells_as_render_mosaic(data_file: Any, transforms: list[Pose2]) ->
     want = render_mosaic(maps, transforms)
     got = LayerComposer().render([(f"r{i}", 0, g, t) for i, (g, t)
                                   in enumerate(zip(maps, transforms, strict=True))])
-    # Nearest-neighbour ties may pick the neighbouring cell: a handful at window edges, a
-    # few dozen when a shift is exactly half a cell (every cell is then a tie, and float
-    # rounding decides; Hypothesis found y = 0.025 m at 0.05 m cells: 16 of 745k cells).
-    assert mismatch(want, got) < 1e-4
+    # one renderer: the same layers in the same canvas, so the same cells, even when a
+    # shift is exactly half a cell and float rounding decides every nearest-neighbour tie
+    assert mismatch(want, got) == 0.0
 
 
 def test_only_the_changed_robot_is_warped_again(data_file: Any) -> None:
@@ -60,7 +59,7 @@ def test_only_the_changed_robot_is_warped_again(data_file: Any) -> None:
     b2 = b.with_data(data)
     second = comp.render([("a", 1, a, ts[0]), ("b", 2, b2, ts[1]), ("c", 1, c, ts[2])])
     assert comp.warps == 4
-    assert mismatch(second, render_mosaic([a, b2, c], ts)) < 2e-5
+    assert mismatch(second, render_mosaic([a, b2, c], ts)) == 0.0
     assert np.count_nonzero(second.data != first.data) > 0
 
 

@@ -55,7 +55,8 @@ def test_fusion_rule_occupied_over_free_over_unknown() -> None:
 
 
 def test_merge_rejects_non_finite_and_handles_empty(window: Window) -> None:
-    a = window(0, 0, 100, 100)
+    a = window(0, 0, 260, 260)
+    assert a.crop().width > 0
     with pytest.raises(FusionError):
         merge(a, a, Pose2(math.nan, 0.0, 0.0))
     empty = OccupancyGrid.unknown(10, 10, 0.05)

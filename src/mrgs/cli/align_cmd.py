@@ -12,13 +12,14 @@ import json
 import math
 from typing import Any
 
-from mrgs.fusion import METHODS, align
+from mrgs.cli.choices import FUSION_METHODS as METHODS
 
 __all__ = ["register", "run"]
 
 
 def run(args: argparse.Namespace) -> int:
     """Align the two maps and print the result."""
+    from mrgs.fusion import align
     from mrgs.io.mapfile import load_map
 
     a, b = load_map(args.map_a), load_map(args.map_b)

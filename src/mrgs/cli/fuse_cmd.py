@@ -11,8 +11,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from mrgs.cli.choices import FUSION_METHODS as METHODS
 from mrgs.errors import ConfigError, FusionError, GeometryError
-from mrgs.fusion import METHODS, align, merge
 from mrgs.geometry import Pose2
 
 __all__ = ["parse_transform", "register", "run"]
@@ -38,6 +38,7 @@ def parse_transform(text: str) -> Pose2:
 
 def run(args: argparse.Namespace) -> int:
     """Align (unless ``--transform``), merge and save."""
+    from mrgs.fusion import align, merge
     from mrgs.io.mapfile import load_map, save_map
 
     a, b = load_map(args.map_a), load_map(args.map_b)

@@ -2,6 +2,9 @@
 
 Each command module defines ``register(subparsers)``, which adds its parser and
 sets ``func`` (a callable taking the parsed namespace and returning an exit code).
+Building the parser imports the command modules only: each imports what its command
+runs inside its handler, and ``mrgs bench`` imports only the benchmark it runs, so
+``mrgs --help`` loads neither OpenCV, numba, Zenoh nor the fusion stack.
 Known errors (:class:`~mrgs.errors.MrgsError`) become one clear line and exit 1.
 """
 
@@ -35,8 +38,13 @@ COMMANDS: tuple[str, ...] = (
 log = logging.getLogger("mrgs")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every registered subcommand."""
+def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
+    """The top-level parser with every registered subcommand.
+
+    Args:
+        argv: The arguments about to be parsed; a benchmark they name gets its full
+            parser (the others are listed by name and help only).
+    """
     parser = argparse.ArgumentParser(
         prog="mrgs",
         description="Share and fuse occupancy-grid maps across a team of robots.",
@@ -48,13 +56,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name in COMMANDS:
         module = importlib.import_module(f"mrgs.cli.{name}")
-        module.register(sub)
+        if name == "bench_cmd":
+            module.register(sub, argv)
+        else:
+            module.register(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mrgs`` console script."""
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     level = logging.WARNING - 10 * min(int(args.verbose), 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")

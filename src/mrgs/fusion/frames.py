@@ -9,19 +9,20 @@ Three frames per grid:
 
 A transform that maps B into A in one pair of frames is converted to any other
 pair by composing these 3x3 matrices, so resolution, size and origin (rotated or
-not) of both grids are accounted for in one place.
+not) of both grids are accounted for in one place. The pixel lattice
+(:func:`pixel_to_local`) and nearest-cell resampling (:func:`warp_cells`) are the
+renderer's (:mod:`mrgs.mosaic`), re-exported here.
 """
 
 from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
-import numpy.typing as npt
 
 from mrgs.geometry import FloatArray, Pose2
-from mrgs.grid import UNKNOWN, OccupancyGrid
+from mrgs.grid import OccupancyGrid
+from mrgs.mosaic import pixel_to_local, warp_cells
 
 __all__ = [
     "local_to_world",
@@ -32,12 +33,6 @@ __all__ = [
     "warp_cells",
     "world_transform",
 ]
-
-
-def pixel_to_local(resolution: float, factor: int = 1) -> FloatArray:
-    """Matrix mapping pixel coordinates at pooling ``factor`` to local metres."""
-    s = resolution * factor
-    return np.array([[s, 0.0, 0.5 * s], [0.0, s, 0.5 * s], [0.0, 0.0, 1.0]])
 
 
 def local_to_world(grid: OccupancyGrid) -> FloatArray:
@@ -70,26 +65,3 @@ def pixel_transform(a: OccupancyGrid, b: OccupancyGrid, world: Pose2) -> FloatAr
     out: FloatArray = (np.linalg.inv(pixel_to_local(a.resolution))
                        @ local_transform(a, b, world) @ pixel_to_local(b.resolution))
     return out
-
-
-def warp_cells(src: OccupancyGrid, dst_shape: tuple[int, int], src_from_dst: FloatArray,
-               ) -> npt.NDArray[np.int8]:
-    """Resample ``src`` cells onto a ``dst_shape`` pixel grid (nearest cell).
-
-    Args:
-        src: The grid whose cells are resampled.
-        dst_shape: ``(rows, cols)`` of the output.
-        src_from_dst: 3x3 matrix mapping output pixel coordinates into ``src``'s.
-
-    Returns:
-        int8 cells; outside ``src`` they are unknown.
-    """
-    rows, cols = dst_shape
-    if rows == 0 or cols == 0 or src.data.size == 0:
-        return np.full((rows, cols), UNKNOWN, np.int8)
-    shifted = (src.data.astype(np.int16) + 1).astype(np.uint8)
-    out = cv2.warpAffine(shifted, src_from_dst[:2].astype(np.float64), (cols, rows),
-                         flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    result: npt.NDArray[np.int8] = (out.astype(np.int16) - 1).astype(np.int8)
-    return result
