@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mrgs.cli.choices import FUSION_METHODS as METHODS
 from mrgs.errors import ConfigError, FusionError, GeometryError
-from mrgs.geometry import Pose2
+
+if TYPE_CHECKING:
+    from mrgs.geometry import Pose2
 
 __all__ = ["parse_transform", "register", "run"]
 
@@ -24,6 +26,8 @@ def parse_transform(text: str) -> Pose2:
     Raises:
         ConfigError: Not three finite numbers.
     """
+    from mrgs.geometry import Pose2
+
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:

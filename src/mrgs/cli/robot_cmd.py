@@ -10,10 +10,12 @@ import signal
 from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mrgs.errors import ConfigError
-from mrgs.geometry import Pose2
+
+if TYPE_CHECKING:
+    from mrgs.geometry import Pose2
 
 __all__ = ["read_team_key", "register", "run"]
 

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mrgs.errors import ConfigError, GeometryError
-from mrgs.geometry import Pose2
+
+if TYPE_CHECKING:
+    from mrgs.geometry import Pose2
 
 __all__ = ["parse_robot", "register", "run"]
 
@@ -18,6 +20,8 @@ def parse_robot(text: str) -> tuple[Pose2, str]:
     Raises:
         ConfigError: Not three finite numbers.
     """
+    from mrgs.geometry import Pose2
+
     pose_text, _, label = text.partition(":")
     parts = pose_text.split(",")
     try:
