@@ -18,6 +18,7 @@ import snappy
 import zstandard
 
 from mrgs.codec.base import check_decoded, check_size
+from mrgs.codec.varint import VarintError, decode_uvarint
 from mrgs.errors import CodecError
 
 __all__ = [
@@ -136,7 +137,7 @@ class SnappyCodec:
         """Check the stored length against ``size``, then decompress."""
         check_size(self.name, size)
         data = bytes(payload)
-        stored = _varint(data)
+        stored = _snappy_length(data)
         if stored != size:
             raise CodecError(f"{self.name}: payload holds {stored} bytes, expected {size}")
         try:
@@ -146,14 +147,12 @@ class SnappyCodec:
         return check_decoded(self.name, out, size)
 
 
-def _varint(data: bytes) -> int | None:
-    """The little-endian base-128 length that opens a Snappy block, or ``None``."""
-    value = 0
-    for i, b in enumerate(data[:5]):
-        value |= (b & 0x7F) << (7 * i)
-        if not b & 0x80:
-            return value
-    return None
+def _snappy_length(data: bytes) -> int | None:
+    """The length (a varint of at most 5 bytes) that opens a Snappy block, or ``None``."""
+    try:
+        return decode_uvarint(data, max_bytes=5)[0]
+    except VarintError:
+        return None
 
 
 class ZstdCodec:

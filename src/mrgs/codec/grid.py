@@ -57,6 +57,7 @@ from mrgs.codec._pack_kernel import (
 )
 from mrgs.codec.base import check_size, rows_of
 from mrgs.codec.general import ZstdCodec
+from mrgs.codec.varint import VarintError, decode_uvarint, encode_uvarint
 from mrgs.errors import CodecError
 
 __all__ = ["Coding", "GridCodec", "payload_coding"]
@@ -107,7 +108,7 @@ class GridCodec:
         """
         cells = np.frombuffer(raw, np.uint8)
         h, w = rows_of(self.name, cells.size, width)
-        head = _varint(cells.size) + _varint(width)
+        head = encode_uvarint(cells.size) + encode_uvarint(width)
         if cells.size == 0:
             return self._finish(Coding.EMPTY, b"", head)
         counts = histogram(cells, _SAMPLE)
@@ -210,28 +211,11 @@ def _alphabet_bytes(alphabet: npt.NDArray[np.intp]) -> bytes:
     return bytes([alphabet.size]) + bytes(alphabet.astype(np.uint8))
 
 
-def _varint(n: int) -> bytes:
-    out = bytearray()
-    while True:
-        b = n & 0x7F
-        n >>= 7
-        if n:
-            out.append(b | 0x80)
-        else:
-            out.append(b)
-            return bytes(out)
-
-
 def _read_varint(name: str, data: bytes, pos: int) -> tuple[int, int]:
-    value = 0
-    for i in range(10):
-        if pos + i >= len(data):
-            break
-        b = data[pos + i]
-        value |= (b & 0x7F) << (7 * i)
-        if not b & 0x80:
-            return value, pos + i + 1
-    raise CodecError(f"{name}: malformed varint in payload header")
+    try:
+        return decode_uvarint(data, pos)
+    except VarintError:
+        raise CodecError(f"{name}: malformed varint in payload header") from None
 
 
 def _alphabet(name: str, body: bytes, kmax: int) -> tuple[int, _U8, int]:

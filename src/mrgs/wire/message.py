@@ -57,6 +57,15 @@ import xxhash
 
 from mrgs.codec import get_codec
 from mrgs.codec.base import Codec
+from mrgs.codec.varint import (
+    U32,
+    U64,
+    VarintError,
+    decode_uvarint,
+    encode_svarint,
+    encode_uvarint,
+    unzigzag,
+)
 from mrgs.errors import CodecError, ConfigError, WireError
 from mrgs.geometry import Pose2
 from mrgs.grid import CellArray
@@ -95,27 +104,13 @@ _HEAD = struct.Struct(">4sBBBB")
 _STAMP = struct.Struct(">d")
 _ORIGIN = struct.Struct(">dddd")
 _POSE = struct.Struct(">fff")
-_U32 = (1 << 32) - 1
-_U64 = (1 << 64) - 1
+_U32 = U32
+_U64 = U64
 
 
-def _uv(n: int, limit: int = _U64) -> bytes:
-    """LEB128 of ``0 <= n <= limit``."""
-    if not 0 <= n <= limit:
-        raise ValueError(f"{n} outside 0..{limit}")
-    out = bytearray()
-    while True:
-        b, n = n & 0x7F, n >> 7
-        out.append(b | (0x80 if n else 0))
-        if not n:
-            return bytes(out)
+_uv = encode_uvarint
+_sv = encode_svarint
 
-
-def _sv(n: int) -> bytes:
-    """Zigzag LEB128 of a signed 32-bit ``n``."""
-    if not -(1 << 31) <= n < 1 << 31:
-        raise ValueError(f"{n} outside the int32 range")
-    return _uv((n << 1) ^ (n >> 63) if n < 0 else n << 1)
 _ID_RE = re.compile(r"[A-Za-z0-9._:\-]{1,64}")
 
 
@@ -429,22 +424,18 @@ class _Reader:
         return s.unpack(self.take(s.size, what))
 
     def uv(self, what: str, limit: int = _U64) -> int:
-        n, shift = 0, 0
-        while True:
-            b = self.take(1, what)[0]
-            n |= (b & 0x7F) << shift
-            shift += 7
-            if not b & 0x80:
-                break
-            if shift >= 70:
-                raise _bad(f"{what}: overlong varint")
+        try:
+            n, self.pos = decode_uvarint(self.data, self.pos, self.end)
+        except VarintError as exc:
+            if exc.truncated:
+                raise WireError(f"message truncated while reading {what}", "truncated") from None
+            raise _bad(f"{what}: overlong varint") from None
         if n > limit:
             raise _bad(f"{what} = {n} exceeds {limit}")
         return n
 
     def sv(self, what: str) -> int:
-        z = self.uv(what, _U32)
-        return (z >> 1) ^ -(z & 1)
+        return unzigzag(self.uv(what, _U32))
 
     def rest(self) -> bytes:
         out = self.data[self.pos:self.end]
