@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from mrgs.errors import FusionError
 from mrgs.geometry import Pose2
 from mrgs.grid import CellBounds, OccupancyGrid
-from mrgs.io.pgm import read_pgm
+from mrgs.io.mapfile import load_image_map
 from mrgs.tree import MergeTree, fusion_bound
 
 RES = 0.05
@@ -34,13 +34,6 @@ class FakeAlignment:
     reason: str
 
 
-def _trinary(pixels: np.ndarray) -> np.ndarray:
-    out = np.full(pixels.shape, -1, np.int8)
-    out[pixels >= 250] = 0
-    out[pixels <= 50] = 100
-    return out[::-1].copy()  # PGM row 0 is the top; grids have row 0 at the origin
-
-
 @pytest.fixture(scope="module")
 def world(request: pytest.FixtureRequest) -> OccupancyGrid:
     from mrgs.datasets import shared_data_dir
@@ -49,8 +42,7 @@ def world(request: pytest.FixtureRequest) -> OccupancyGrid:
     path = None if root is None else root / "mrgs_multirobot/final_maps_pgm/intel_outer.pgm"
     if path is None or not Path(path).exists():
         pytest.skip("shared real data not found: set MRGS_DATA or provide ../shared/data")
-    pixels, _ = read_pgm(path)
-    return OccupancyGrid(_trinary(pixels), RES, Pose2(-11.2, -24.0, 0.0))
+    return load_image_map(path, RES, Pose2(-11.2, -24.0, 0.0))
 
 
 def make_team(world: OccupancyGrid, n: int, seed: int = 0

@@ -19,6 +19,7 @@ from mrgs.grid import OccupancyGrid
 from mrgs.io.mapfile import (
     MapMode,
     image_rows_to_grid_rows,
+    load_image_map,
     load_map,
     read_map_yaml,
     save_map,
@@ -110,6 +111,26 @@ def test_alpha_rules(tmp_path: Path) -> None:
     la = np.array([[[255, 0], [0, 255]]], np.uint8)  # grey+alpha: mean of grey x3 and alpha
     y = write_map(tmp_path, la, image="m.png")
     assert load_map(y).data.tolist() == [[-1, 100]]
+
+
+def test_image_without_yaml_reads_as_a_trinary_map(tmp_path: Path) -> None:
+    pixels = np.array([[0, 89, 90, 205], [206, 254, 255, 128]], np.uint8)
+    write_pgm(tmp_path / "bare.pgm", pixels)
+    grid = load_image_map(tmp_path / "bare.pgm", 0.1, Pose2(1.0, 2.0, 0.0))
+    assert grid.resolution == 0.1 and grid.origin == Pose2(1.0, 2.0, 0.0)
+    # map_server's trinary reading with map_saver's thresholds; image row 0 is the top
+    assert grid.data.tolist() == [[0, 0, 0, -1], [100, 100, -1, -1]]
+    with pytest.raises(MapFileError, match="resolution"):
+        load_image_map(tmp_path / "bare.pgm", 0.0)
+    with pytest.raises(MapFileError, match="does not exist"):
+        load_image_map(tmp_path / "none.pgm", 0.1)
+
+
+def test_image_without_yaml_equals_the_map_with_it(data_file: Callable[[str], Path]) -> None:
+    yaml_path = data_file("mrgs_multirobot/final_maps_pgm/intel_outer.yaml")
+    with_yaml = load_map(yaml_path)
+    bare = load_image_map(yaml_path.with_suffix(".pgm"), with_yaml.resolution, with_yaml.origin)
+    assert bare.equals(with_yaml)
 
 
 def test_image_paths(tmp_path: Path) -> None:

@@ -42,7 +42,7 @@ from mrgs.errors import ConfigError
 from mrgs.fusion import Alignment, align, score
 from mrgs.grid import OccupancyGrid
 from mrgs.io.carmen import Scans, read_scans
-from mrgs.io.mapfile import image_rows_to_grid_rows, load_map
+from mrgs.io.mapfile import image_rows_to_grid_rows, load_image_map, load_map
 from mrgs.io.pgm import read_pgm
 
 __all__ = ["CHECK_LOGS", "CHECK_MAPS", "TUNE_LOGS", "TUNE_MAPS", "Record", "register",
@@ -136,7 +136,7 @@ def _pairs(source: str, paths: tuple[str, ...], n: int, seed: int,
             if source == "runs":
                 cache[rel] = read_scans(root / rel)
             elif rel.endswith(".pgm"):
-                cache[rel] = trinary_pgm(root / rel, PGM_RESOLUTION)
+                cache[rel] = load_image_map(root / rel, PGM_RESOLUTION)
             else:
                 cache[rel] = load_map(root / rel)
         return cache[rel]

@@ -45,6 +45,7 @@ __all__ = [
     "MapMode",
     "cells_from_pixels",
     "image_rows_to_grid_rows",
+    "load_image_map",
     "load_map",
     "pixels_from_cells",
     "read_image",
@@ -284,10 +285,30 @@ def load_map(yaml_path: str | Path) -> OccupancyGrid:
     cells = cells_from_pixels(
         pixels, meta.mode, meta.negate, meta.occupied_thresh, meta.free_thresh
     )
+    return _grid(cells, meta.resolution, meta.origin, yaml_path)
+
+
+def load_image_map(image_path: str | Path, resolution: float,
+                   origin: Pose2 | None = None) -> OccupancyGrid:
+    """Load a map image that has no YAML (a bare map_saver PGM, say).
+
+    The image is read as :func:`load_map` reads a trinary map with the thresholds
+    map_saver writes (:data:`DEFAULT_OCCUPIED_THRESH`, :data:`DEFAULT_FREE_THRESH`):
+    black 0 is occupied, white 254 free, the grey 205 unknown.
+
+    Raises:
+        MapFileError: Missing, truncated or undecodable image, or a bad resolution.
+    """
+    cells = cells_from_pixels(read_image(image_path))
+    return _grid(cells, resolution, origin if origin is not None else Pose2(), image_path)
+
+
+def _grid(cells: npt.NDArray[np.int8], resolution: float, origin: Pose2,
+          source: str | Path) -> OccupancyGrid:
     try:
-        return OccupancyGrid(image_rows_to_grid_rows(cells), meta.resolution, meta.origin)
+        return OccupancyGrid(image_rows_to_grid_rows(cells), resolution, origin)
     except GridError as exc:
-        raise MapFileError(f"{yaml_path}: {exc}") from None
+        raise MapFileError(f"{source}: {exc}") from None
 
 
 def pixels_from_cells(
