@@ -238,12 +238,7 @@ def cdr_to_grid(raw: bytes | memoryview, where: str = "CDR message") -> Occupanc
     Raises:
         BagError: Truncated or malformed bytes, or a malformed grid.
     """
-    store = typestore(RosVersion.ROS2)
-    try:
-        msg = store.deserialize_cdr(raw, GRID_MSGTYPE)
-    except Exception as exc:  # rosbags raises assorted errors on bad bytes
-        raise BagError(f"{where}: cannot decode OccupancyGrid CDR: {exc}") from None
-    return msg_to_grid(msg, where)
+    return _decode_grid(raw, where, RosVersion.ROS2)
 
 
 def grid_to_ros1(grid: OccupancyGrid, frame_id: str = "map", stamp: float | None = None,
@@ -260,11 +255,19 @@ def ros1_to_grid(raw: bytes | memoryview, where: str = "ROS 1 message") -> Occup
     Raises:
         BagError: Truncated or malformed bytes, or a malformed grid.
     """
-    store = typestore(RosVersion.ROS1)
+    return _decode_grid(raw, where, RosVersion.ROS1)
+
+
+def _decode_grid(raw: bytes | memoryview, where: str, ros: RosVersion) -> OccupancyGrid:
+    store = typestore(ros)
+    if ros is RosVersion.ROS2:
+        decode, what = store.deserialize_cdr, "OccupancyGrid CDR"
+    else:
+        decode, what = store.deserialize_ros1, "ROS 1 OccupancyGrid"
     try:
-        msg = store.deserialize_ros1(raw, GRID_MSGTYPE)
-    except Exception as exc:
-        raise BagError(f"{where}: cannot decode ROS 1 OccupancyGrid: {exc}") from None
+        msg = decode(raw, GRID_MSGTYPE)
+    except Exception as exc:  # rosbags raises assorted errors on bad bytes
+        raise BagError(f"{where}: cannot decode {what}: {exc}") from None
     return msg_to_grid(msg, where)
 
 
