@@ -420,21 +420,27 @@ def save_map(
         write_pgm(image_path, pixels.colour, 255)
     else:
         _write_with_pillow(image_path, pixels, fmt)
+    text = _map_yaml(image_path.name, map_mode, grid, occupied_thresh, free_thresh, negate)
+    try:
+        ypath.write_text(text)
+    except OSError as exc:
+        raise MapFileError(f"{ypath}: cannot write map YAML: {exc.strerror or exc}") from None
+    return ypath
+
+
+def _map_yaml(image: str, mode: MapMode, grid: OccupancyGrid, occupied_thresh: float,
+              free_thresh: float, negate: bool) -> str:
+    """The map_server YAML of a saved map (floats written so they read back exactly)."""
     o = grid.origin
-    text = (
-        f"image: {image_path.name}\n"
-        f"mode: {map_mode.value}\n"
+    return (
+        f"image: {image}\n"
+        f"mode: {mode.value}\n"
         f"resolution: {_float_text(grid.resolution)}\n"
         f"origin: [{_float_text(o.x)}, {_float_text(o.y)}, {_float_text(o.theta)}]\n"
         f"negate: {1 if negate else 0}\n"
         f"occupied_thresh: {_float_text(occupied_thresh)}\n"
         f"free_thresh: {_float_text(free_thresh)}\n"
     )
-    try:
-        ypath.write_text(text)
-    except OSError as exc:
-        raise MapFileError(f"{ypath}: cannot write map YAML: {exc.strerror or exc}") from None
-    return ypath
 
 
 def _write_with_pillow(path: Path, pixels: ImagePixels, fmt: str) -> None:
