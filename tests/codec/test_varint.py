@@ -6,76 +6,68 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from mrgs.codec.varint import (
-    U32,
-    U64,
-    VarintError,
-    decode_uvarint,
-    encode_svarint,
-    encode_uvarint,
-    unzigzag,
-    zigzag,
-)
+from mrgs.codec import varint
+from mrgs.codec.varint import U32, U64, VarintError
 
 #: Values and their bytes as every LEB128 implementation writes them.
 KNOWN = [(0, "00"), (1, "01"), (127, "7f"), (128, "8001"), (300, "ac02"),
          (16383, "ff7f"), (16384, "808001"), (U32, "ffffffff0f"),
          (U64, "ffffffffffffffffff01")]
-#: Signed values and their zigzag bytes (Protocol Buffers' sint32).
+#: Signed values and their varint.zigzag bytes (Protocol Buffers' sint32).
 KNOWN_SIGNED = [(0, "00"), (-1, "01"), (1, "02"), (-2, "03"), (63, "7e"), (-64, "7f"),
                 (64, "8001"), (2**31 - 1, "feffffff0f"), (-(2**31), "ffffffff0f")]
 
 
 @pytest.mark.parametrize(("n", "hexbytes"), KNOWN)
 def test_known_bytes(n: int, hexbytes: str) -> None:
-    assert encode_uvarint(n).hex() == hexbytes
-    assert decode_uvarint(bytes.fromhex(hexbytes)) == (n, len(hexbytes) // 2)
+    assert varint.encode_uvarint(n).hex() == hexbytes
+    assert varint.decode_uvarint(bytes.fromhex(hexbytes)) == (n, len(hexbytes) // 2)
 
 
 @pytest.mark.parametrize(("n", "hexbytes"), KNOWN_SIGNED)
 def test_known_signed_bytes(n: int, hexbytes: str) -> None:
-    assert encode_svarint(n).hex() == hexbytes
-    assert unzigzag(decode_uvarint(bytes.fromhex(hexbytes))[0]) == n
+    assert varint.encode_svarint(n).hex() == hexbytes
+    assert varint.unzigzag(varint.decode_uvarint(bytes.fromhex(hexbytes))[0]) == n
 
 
 @given(st.integers(0, U64), st.binary(max_size=8), st.binary(max_size=8))
 def test_round_trip_inside_other_bytes(n: int, before: bytes, after: bytes) -> None:
-    data = before + encode_uvarint(n) + after
-    assert decode_uvarint(data, len(before)) == (n, len(data) - len(after))
+    data = before + varint.encode_uvarint(n) + after
+    assert varint.decode_uvarint(data, len(before)) == (n, len(data) - len(after))
 
 
 @given(st.integers(-(2**31), 2**31 - 1))
 def test_zigzag_round_trip(n: int) -> None:
-    assert unzigzag(zigzag(n)) == n
-    assert zigzag(n) >= 0
-    assert unzigzag(decode_uvarint(encode_svarint(n))[0]) == n
+    assert varint.unzigzag(varint.zigzag(n)) == n
+    assert varint.zigzag(n) >= 0
+    assert varint.unzigzag(varint.decode_uvarint(varint.encode_svarint(n))[0]) == n
 
 
 def test_out_of_range_values_are_refused() -> None:
     for bad in (-1, U64 + 1):
         with pytest.raises(ValueError, match="outside"):
-            encode_uvarint(bad)
+            varint.encode_uvarint(bad)
     with pytest.raises(ValueError, match=r"outside 0\.\.65535"):
-        encode_uvarint(65536, 0xFFFF)
+        varint.encode_uvarint(65536, 0xFFFF)
     for bad in (2**31, -(2**31) - 1):
         with pytest.raises(ValueError, match="int32"):
-            encode_svarint(bad)
+            varint.encode_svarint(bad)
 
 
 @given(st.integers(128, U64))
 def test_cut_short_is_truncated(n: int) -> None:
-    data = encode_uvarint(n)
+    data = varint.encode_uvarint(n)
     with pytest.raises(VarintError) as err:
-        decode_uvarint(data[:-1])
+        varint.decode_uvarint(data[:-1])
     assert err.value.truncated
     with pytest.raises(VarintError):
-        decode_uvarint(data, end=len(data) - 1)
+        varint.decode_uvarint(data, end=len(data) - 1)
 
 
 def test_longer_than_allowed_is_overlong() -> None:
     with pytest.raises(VarintError) as err:
-        decode_uvarint(b"\x80" * 10 + b"\x01")
+        varint.decode_uvarint(b"\x80" * 10 + b"\x01")
     assert not err.value.truncated
     with pytest.raises(VarintError) as err:
-        decode_uvarint(encode_uvarint(2**35), max_bytes=5)
+        varint.decode_uvarint(varint.encode_uvarint(2**35), max_bytes=5)
     assert not err.value.truncated

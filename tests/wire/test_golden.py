@@ -11,22 +11,8 @@ import hashlib
 import numpy as np
 import pytest
 
+from mrgs import wire
 from mrgs.geometry import Pose2
-from mrgs.wire import (
-    Delta,
-    DeltaMode,
-    Digest,
-    GridInfo,
-    Keyframe,
-    Message,
-    PoseUpdate,
-    Request,
-    RequestMode,
-    StatusBody,
-    decode_message,
-    encode_message,
-    map_hash,
-)
 from mrgs.wire.message import compress
 
 KEY = b"golden-team-key-0123456789abcdef"
@@ -47,32 +33,33 @@ GOLDEN: dict[str, tuple[str, int]] = {
 }
 
 
-def golden_messages() -> list[tuple[str, Message]]:
+def golden_messages() -> list[tuple[str, wire.Message]]:
     rng = np.random.default_rng(7)
     cells = rng.choice(np.array([-1, 0, 100, 37], np.int8), size=(40, 52), p=[.4, .4, .15, .05])
-    info = GridInfo(52, 40, 0.05, Pose2(-3.25, 1.5, 0.0), -130, 65, 16, 4_000_000_000)
+    info = wire.GridInfo(52, 40, 0.05, Pose2(-3.25, 1.5, 0.0), -130, 65, 16, 4_000_000_000)
+    digest = wire.map_hash(info, cells)
     out = []
     for codec in ("mrgs-pack", "mrgs-cm", "zstd-3", "lz4", "deflate"):
         name, payload = compress(cells.tobytes(), 52, [codec])
-        kf = Keyframe(info, map_hash(info, cells), name, payload, cells, Pose2(1.0, -2.0, 0.5))
-        out.append((f"keyframe-{codec}", Message("r1", 3, 17, 9, 1234.5, kf)))
+        kf = wire.Keyframe(info, digest, name, payload, cells, Pose2(1.0, -2.0, 0.5))
+        out.append((f"keyframe-{codec}", wire.Message("r1", 3, 17, 9, 1234.5, kf)))
     mask = np.zeros(info.placement.n_tiles, bool)
     mask[[1, 5, 11]] = True
     tiles = rng.choice(np.array([-1, 0, 100], np.int8), size=(3, 16, 16))
     name, payload = compress(tiles.tobytes(), 16, ["mrgs-pack"])
-    d = Delta(8, DeltaMode.XOR, None, map_hash(info, cells), name, payload, mask, tiles)
-    out.append(("delta-same-grid", Message("r1", 3, 18, 10, 1235.0, d)))
-    d2 = Delta(8, DeltaMode.ABSOLUTE, info, map_hash(info, cells), name, payload, mask, tiles,
-               Pose2(0.5, 0.25, -1.0))
-    out.append(("delta-new-grid", Message("robot-two", 2**40, 2**33, 2**31, 99.0, d2, True)))
-    out.append(("pose", Message("r1", 0, 0, 0, 0.0, PoseUpdate(Pose2(-7.5, 3.0, 3.0)))))
+    d = wire.Delta(8, wire.DeltaMode.XOR, None, digest, name, payload, mask, tiles)
+    out.append(("delta-same-grid", wire.Message("r1", 3, 18, 10, 1235.0, d)))
+    d2 = wire.Delta(8, wire.DeltaMode.ABSOLUTE, info, digest, name, payload, mask, tiles,
+                    Pose2(0.5, 0.25, -1.0))
+    out.append(("delta-new-grid", wire.Message("robot-two", 2**40, 2**33, 2**31, 99.0, d2, True)))
+    out.append(("pose", wire.Message("r1", 0, 0, 0, 0.0, wire.PoseUpdate(Pose2(-7.5, 3.0, 3.0)))))
     hashes = rng.integers(0, 2**63, size=info.placement.n_tiles, dtype=np.uint64)
-    out.append(("digest", Message("r1", 3, 19, 10, 1236.0,
-                                  Digest(info, map_hash(info, cells), 8, hashes))))
-    req = Request("r2", 5, RequestMode.TILES, 41, bytes(range(8)), 40,
-                  np.array([[0, 0], [-1, 2], [-2**31, 2**31 - 1], [300, -300]], np.int32))
-    out.append(("request-tiles", Message("r3", 1, 2, 3, 4.0, req)))
-    out.append(("status", Message("r3", 1, 3, 3, 5.0, StatusBody(b'{"ok": true}'))))
+    out.append(("digest", wire.Message("r1", 3, 19, 10, 1236.0,
+                                       wire.Digest(info, digest, 8, hashes))))
+    req = wire.Request("r2", 5, wire.RequestMode.TILES, 41, bytes(range(8)), 40,
+                       np.array([[0, 0], [-1, 2], [-2**31, 2**31 - 1], [300, -300]], np.int32))
+    out.append(("request-tiles", wire.Message("r3", 1, 2, 3, 4.0, req)))
+    out.append(("status", wire.Message("r3", 1, 3, 3, 5.0, wire.StatusBody(b'{"ok": true}'))))
     return out
 
 
@@ -80,8 +67,8 @@ MESSAGES = golden_messages()
 
 
 @pytest.mark.parametrize(("name", "msg"), MESSAGES, ids=[name for name, _ in MESSAGES])
-def test_bytes_are_unchanged(name: str, msg: Message) -> None:
-    data = encode_message(msg, KEY)
+def test_bytes_are_unchanged(name: str, msg: wire.Message) -> None:
+    data = wire.encode_message(msg, KEY)
     assert (hashlib.sha256(data).hexdigest(), len(data)) == GOLDEN[name]
-    back = decode_message(data, KEY)
-    assert encode_message(back, KEY) == data
+    back = wire.decode_message(data, KEY)
+    assert wire.encode_message(back, KEY) == data
