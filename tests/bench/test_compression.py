@@ -8,7 +8,15 @@ from pathlib import Path
 
 import pytest
 
-from mrgs.bench.compression import SEED_TABLE, targets
+from mrgs.bench.compression import (
+    KILLIAN,
+    SEED_TABLE,
+    killian_inputs,
+    measure,
+    smaller_means,
+    targets,
+)
+from mrgs.bench.compression_seed import SEED_BYTES
 from mrgs.cli.main import main
 from mrgs.codec import CODECS, UNAVAILABLE
 
@@ -22,7 +30,7 @@ def test_bench_runs_every_codec_on_the_three_grids(
     data = data_file(GRIDS)
     out = tmp_path / "bench.json"
     png = tmp_path / "bench.png"
-    assert main(["bench", "compression", "--data", str(data), "--runs", "2",
+    assert main(["bench", "compression", "--data", str(data), "--runs", "2", "--killian", "none",
                  "--json", str(out), "--plot", str(png)]) == 0
     doc = json.loads(out.read_text())
     assert set(doc["datasets"]) == {"intel", "aces", "csail"}
@@ -48,7 +56,8 @@ def test_bench_subset_json_and_targets(data_file: Callable[[str], Path], tmp_pat
     data = data_file(GRIDS)
     out = tmp_path / "b.json"
     assert main(["bench", "compression", "--data", str(data), "--runs", "1",
-                 "--codec", "lz4", "--codec", "mrgs-cm", "--json", str(out)]) == 0
+                 "--killian", "none", "--codec", "lz4", "--codec", "mrgs-cm",
+                 "--json", str(out)]) == 0
     doc = json.loads(out.read_text())
     for ds in doc["datasets"].values():
         assert set(ds["codecs"]) == {"lz4", "mrgs-cm"}
@@ -73,3 +82,51 @@ def test_unknown_codec_is_a_clear_error(tmp_path: Path,
 
 def test_targets_need_lz4_and_lzma_slow() -> None:
     assert targets({}) == {}
+
+
+def test_seed_tables_cover_five_datasets_with_consistent_e() -> None:
+    assert set(SEED_TABLE) == {"intel", "aces", "csail", "killian-low", "killian-high"}
+    for key, rows in SEED_TABLE.items():
+        assert len(rows) == 10, key
+        for name, (r, e, tc, _, td, _) in rows.items():
+            # the seed's own E (Table 3.1) and the derived ones follow eq. 3.2 to rounding
+            assert e == pytest.approx(r / (tc + td), rel=0.01), (key, name)
+    # the larger Killian grid takes about as much longer to code as it is larger
+    growth = SEED_TABLE["killian-high"]["lz4"][2] / SEED_TABLE["killian-low"]["lz4"][2]
+    assert growth == pytest.approx(SEED_BYTES["killian-high"] / SEED_BYTES["killian-low"],
+                                   rel=0.05)
+
+
+def test_fig_3_5_means_use_the_seeds_three_smaller_grids() -> None:
+    ours = {k: {"lz4": {"ratio": 10.0 * (i + 1), "E": 1.0}} for i, k in
+            enumerate(("intel", "aces", "csail"))}
+    means = smaller_means(ours)
+    assert means["lz4"]["ratio"] == pytest.approx(20.0)
+    assert means["lz4"]["seed_ratio"] == pytest.approx((11.741 + 12.5734 + 18.236) / 3)
+    assert "ratio" not in means["quicklz"] and means["quicklz"]["seed_E"] > 0
+    assert smaller_means({"intel": ours["intel"]}) == {}
+
+
+def test_killian_grid_smoke(data_file: Callable[[str], Path]) -> None:
+    path = data_file("mit-killian/killian.g2o.gz")
+    inputs = killian_inputs(path, {"killian-low": 300_000}, scans=400)
+    grid = inputs["killian-low"]
+    assert abs(grid.width * grid.height - 300_000) <= max(grid.width, grid.height)
+    assert len(grid.raw) == grid.width * grid.height
+    assert set(grid.raw) == {0, 205, 254}  # map_server trinary, as the seed's grids
+    assert grid.info["scans"] == 400 and grid.info["poses"] == "g2o vertices"
+    res = measure(inputs, 1, {n: CODECS[n] for n in ("lz4", "mrgs-pack")})
+    doc = res["killian-low"].to_json("killian-low")
+    assert doc["seed_bytes"] == 9_732_154 and doc["seed"]["lz4"]["ratio"] == 40.553
+    assert doc["codecs"]["mrgs-pack"]["ratio"] > doc["codecs"]["lz4"]["ratio"] > 1
+
+
+def test_killian_targets_are_the_seed_sizes_less_the_pgm_header() -> None:
+    assert KILLIAN == {"killian-low": 9_732_098, "killian-high": 49_561_602}
+
+
+def test_bad_killian_choice_is_a_clear_error(data_file: Callable[[str], Path],
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    data = data_file(GRIDS)
+    assert main(["bench", "compression", "--data", str(data), "--killian", "medium"]) == 1
+    assert "--killian 'medium'" in capsys.readouterr().err

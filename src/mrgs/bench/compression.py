@@ -1,16 +1,21 @@
-"""``mrgs bench compression``: the seed's Table 3.1 and Figs. 3.4/3.5, with mrgs's grid codecs.
+"""``mrgs bench compression``: the seed's Table 3.1, its appendix's Tables 1–2 and Figs. 3.4/3.5.
 
 Every registered codec compresses and decompresses the raster bytes of each
-grid (``intel``, ``aces``, ``csail``: exactly ``width * height`` bytes of the
-PGM raster) ``--runs`` times, interleaved: each run times every codec once,
-starting with a different codec every run. Every decode is checked byte for
-byte. The table gives the compression ratio R, the mean and standard
-deviation of T_c and T_d (ms, ``time.perf_counter_ns``) and the temporal
-efficiency E = R / (T_c + T_d) (seed eq. 3.2, T in ms as in its Table 3.1).
-Every codec is warmed up once per grid before timing; the first call of the
-numba-compiled ``mrgs-*`` kernels (JIT compile or cache load) is reported
-apart. Each grid also gets its entropy bound: n · H(X | W, NW, N, NE, WW, NN)
-in bytes and the ratio it would allow.
+grid ``--runs`` times, interleaved: each run times every codec once, starting
+with a different codec every run. Every decode is checked byte for byte. The
+grids are the seed's own three (``intel``, ``aces``, ``csail``: exactly
+``width * height`` bytes of the PGM raster) and MIT Killian Court at the seed's
+two sizes (``killian-low``, ``killian-high``), built here from the g2o file's
+scans at its vertex poses with the known-pose mapper (the seed's Killian grids
+were not published; see :func:`killian_inputs`). The table gives the compression
+ratio R, the mean and standard deviation of T_c and T_d (ms,
+``time.perf_counter_ns``) and the temporal efficiency E = R / (T_c + T_d) (seed
+eq. 3.2, T in ms as in its Table 3.1), beside the seed's values for the same
+dataset (:mod:`mrgs.bench.compression_seed`), and the means over the three
+smaller grids (the seed's Fig. 3.5). Every codec is warmed up once per grid
+before timing; the first call of the numba-compiled ``mrgs-*`` kernels (JIT
+compile or cache load) is reported apart. Each grid also gets its entropy bound:
+n · H(X | W, NW, N, NE, WW, NN) in bytes and the ratio it would allow.
 """
 
 from __future__ import annotations
@@ -19,10 +24,12 @@ import argparse
 import json
 import statistics
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
+from mrgs.bench.compression_seed import SEED_BYTES, SEED_E_DERIVED, SEED_TABLE, SMALLER
 from mrgs.codec import CODECS, UNAVAILABLE, Codec
 from mrgs.codec.entropy import conditional_entropy_bytes
 from mrgs.datasets import shared_data_dir
@@ -31,47 +38,45 @@ from mrgs.io.pgm import raster_bytes, read_pgm_header
 
 __all__ = [
     "DATASETS",
+    "KILLIAN",
     "SEED_TABLE",
     "CodecResult",
     "DatasetResult",
+    "GridInput",
     "default_data_dir",
+    "killian_inputs",
+    "measure",
     "plot",
     "plot_json",
     "register",
     "run_bench",
+    "seed_grids",
+    "smaller_means",
 ]
 
 #: Dataset key → PGM file name in the data folder.
 DATASETS: dict[str, str] = {"intel": "intel.pgm", "aces": "aces.pgm", "csail": "csail.pgm"}
 
-#: The seed's Table 3.1 (a: Intel, b: MIT CSAIL): codec → (R, E, T_c, σ_c, T_d, σ_d).
-#: ACES is only in the seed's figures.
-SEED_TABLE: dict[str, dict[str, tuple[float, float, float, float, float, float]]] = {
-    "intel": {
-        "deflate": (27.727, 1.675, 15.130, 1.179, 1.423, 0.140),
-        "deflate-fast": (18.474, 3.136, 4.503, 0.736, 1.388, 0.241),
-        "deflate-slow": (31.633, 0.293, 106.519, 4.167, 1.306, 0.195),
-        "lz4": (11.741, 13.616, 0.452, 0.064, 0.410, 0.064),
-        "lz4hc": (22.850, 0.255, 89.312, 3.721, 0.241, 0.028),
-        "lzma": (31.920, 0.248, 126.282, 7.315, 2.364, 0.287),
-        "lzma-fast": (29.825, 1.524, 17.080, 1.156, 2.487, 0.181),
-        "lzma-slow": (34.029, 0.147, 229.789, 13.086, 2.290, 0.242),
-        "quicklz": (10.519, 5.355, 1.222, 0.153, 0.742, 0.069),
-        "snappy": (10.807, 8.427, 0.753, 0.128, 0.529, 0.100),
-    },
-    "csail": {
-        "deflate": (43.274, 1.383, 27.927, 1.203, 3.370, 0.172),
-        "deflate-fast": (26.818, 2.269, 9.100, 0.382, 2.717, 0.178),
-        "deflate-slow": (49.205, 0.330, 146.207, 1.760, 3.027, 0.069),
-        "lz4": (18.236, 12.129, 0.779, 0.052, 0.725, 0.090),
-        "lz4hc": (35.953, 0.200, 179.027, 2.698, 0.432, 0.087),
-        "lzma": (48.763, 0.239, 200.306, 11.911, 4.142, 0.302),
-        "lzma-fast": (45.522, 1.211, 33.280, 0.448, 4.304, 0.105),
-        "lzma-slow": (53.088, 0.153, 342.213, 8.815, 4.019, 0.261),
-        "quicklz": (15.359, 3.898, 2.533, 0.117, 1.407, 0.088),
-        "snappy": (13.387, 5.930, 1.250, 0.059, 1.008, 0.048),
-    },
-}
+#: The Killian Court g2o file, relative to the shared data folder.
+KILLIAN_FILE = "mit-killian/killian.g2o.gz"
+
+#: Bytes of the header of a GIMP-written PGM with 4-digit sides, as the seed's ACES and
+#: CSAIL files have (their file sizes are exactly raster + 56).
+SEED_PGM_HEADER = 56
+
+#: Killian dataset → raster bytes to build: the seed's file size less its PGM header.
+KILLIAN: dict[str, int] = {k: SEED_BYTES[k] - SEED_PGM_HEADER
+                           for k in ("killian-low", "killian-high")}
+
+
+class GridInput(NamedTuple):
+    """One grid to measure: its raster bytes (image row order) and where it came from."""
+
+    source: str
+    width: int
+    height: int
+    raw: bytes
+    info: dict[str, Any]
 
 
 @dataclass
@@ -103,26 +108,40 @@ class CodecResult:
 class DatasetResult:
     """All codecs on one grid."""
 
-    path: Path
+    source: str
     width: int
     height: int
     size: int
     entropy_bound_bytes: float
+    runs: int = 0
+    info: dict[str, Any] = field(default_factory=dict)
     codecs: dict[str, CodecResult] = field(default_factory=dict)
 
-    def to_json(self) -> dict[str, Any]:
-        """The dataset's JSON record (see the issue for the shape)."""
+    def to_json(self, key: str = "") -> dict[str, Any]:
+        """The dataset's JSON record, with the seed's values for ``key`` beside it."""
         return {
-            "path": str(self.path),
+            "path": self.source,
             "width": self.width,
             "height": self.height,
             "bytes": self.size,
+            "runs": self.runs,
+            **self.info,
             "entropy_bound_bytes": self.entropy_bound_bytes,
             "entropy_bound_ratio": self.size / self.entropy_bound_bytes
             if self.entropy_bound_bytes else float("inf"),
             "codecs": {n: r.summary(self.size) for n, r in self.codecs.items()},
             "unavailable": dict(UNAVAILABLE),
+            **_seed_json(key),
         }
+
+
+def _seed_json(key: str) -> dict[str, Any]:
+    if key not in SEED_TABLE:
+        return {}
+    names = ("ratio", "E", "tc_ms", "sd_c", "td_ms", "sd_d")
+    return {"seed_bytes": SEED_BYTES[key], "seed_E_derived": key in SEED_E_DERIVED,
+            "seed": {c: dict(zip(names, row, strict=True))
+                     for c, row in SEED_TABLE[key].items()}}
 
 
 def default_data_dir() -> Path:
@@ -135,6 +154,66 @@ def default_data_dir() -> Path:
     if root is None:
         raise ConfigError("shared data folder not found: set MRGS_DATA or pass --data DIR")
     return root / "seed_grids" / "mrgs_compression_benchmark"
+
+
+def seed_grids(data: Path) -> dict[str, GridInput]:
+    """The seed's three grids (:data:`DATASETS`) from ``data``.
+
+    Raises:
+        ConfigError: A grid is missing.
+    """
+    out: dict[str, GridInput] = {}
+    for key, fname in DATASETS.items():
+        path = data / fname
+        if not path.is_file():
+            raise ConfigError(f"{path}: grid missing from data folder {data}")
+        header = read_pgm_header(path)
+        out[key] = GridInput(str(path), header.width, header.height, raster_bytes(path), {})
+    return out
+
+
+def killian_inputs(path: Path, targets: Mapping[str, int], scans: int | None = None
+                   ) -> dict[str, GridInput]:
+    """Killian Court grids with as close to ``targets[key]`` cells as the data allows.
+
+    The scans are placed at the g2o file's vertex poses, which are already the optimum
+    of its own graph (re-optimising them with :func:`mrgs.mapping.posegraph.optimize`
+    moves no pose by more than 2 cm). The mapper crops to the known cells, so the
+    resolution is the one whose cropped map has the target's cell count
+    (:func:`mrgs.mapping.extent.resolution_for_cells`); the raster is the map_server
+    trinary image (0 / 205 / 254), as the seed's grids are.
+
+    Args:
+        path: The Killian g2o file.
+        targets: Dataset key → raster bytes (cells) wanted.
+        scans: Use only the first ``scans`` scans (smoke tests).
+
+    Raises:
+        ConfigError: ``path`` is missing.
+        LogError: ``path`` is not a g2o file with a scan at its vertices.
+    """
+    from mrgs.io.g2o import vertex_scans
+    from mrgs.io.mapfile import image_rows_to_grid_rows, pixels_from_cells
+    from mrgs.mapping import build_map
+    from mrgs.mapping.extent import resolution_for_cells
+
+    if not path.is_file():
+        raise ConfigError(f"{path}: Killian g2o file not found (pass --killian-file PATH "
+                          "or --killian none)")
+    all_scans = vertex_scans(path)
+    use = all_scans if scans is None else all_scans[:scans]
+    out: dict[str, GridInput] = {}
+    for key, cells in targets.items():
+        res = resolution_for_cells(use, cells)
+        t0 = time.perf_counter()
+        grid = build_map(use, resolution=res)
+        seconds = time.perf_counter() - t0
+        raw = pixels_from_cells(image_rows_to_grid_rows(grid.data)).colour.tobytes()
+        h, w = grid.data.shape
+        out[key] = GridInput(str(path), w, h, raw, {
+            "resolution": res, "target_bytes": cells, "scans": len(use),
+            "poses": "g2o vertices", "build_seconds": round(seconds, 2)})
+    return out
 
 
 def _verified_roundtrip(name: str, codec: Codec, raw: bytes, width: int) -> tuple[bytes, int, int]:
@@ -159,64 +238,132 @@ def warm_up(codecs: dict[str, Codec]) -> dict[str, float]:
     return times
 
 
+def _measure_one(grid: GridInput, runs: int, codecs: dict[str, Codec]) -> DatasetResult:
+    res = DatasetResult(grid.source, grid.width, grid.height, len(grid.raw),
+                        conditional_entropy_bytes(grid.raw, grid.width), runs, dict(grid.info))
+    names = list(codecs)
+    for name in names:
+        payload, _, _ = _verified_roundtrip(name, codecs[name], grid.raw, grid.width)
+        res.codecs[name] = CodecResult(len(payload))
+    for r in range(runs):
+        for i in range(len(names)):
+            name = names[(r + i) % len(names)]
+            payload, tc, td = _verified_roundtrip(name, codecs[name], grid.raw, grid.width)
+            cr = res.codecs[name]
+            if len(payload) != cr.payload_bytes:
+                raise CodecError(f"{name}: payload size changed between runs")
+            cr.tc_ns.append(tc)
+            cr.td_ns.append(td)
+    return res
+
+
+def measure(inputs: Mapping[str, GridInput], runs: int | Mapping[str, int],
+            codecs: dict[str, Codec]) -> dict[str, DatasetResult]:
+    """Measure every codec on every grid (see the module docstring).
+
+    Args:
+        inputs: The grids, by dataset key.
+        runs: Timed runs per codec, for every grid or per dataset key.
+        codecs: The codecs, by name.
+
+    Raises:
+        ConfigError: A run count is not positive.
+    """
+    out: dict[str, DatasetResult] = {}
+    for key, grid in inputs.items():
+        n = runs if isinstance(runs, int) else runs[key]
+        if n < 1:
+            raise ConfigError(f"runs must be at least 1, got {n} for {key}")
+        out[key] = _measure_one(grid, n, codecs)
+    return out
+
+
 def run_bench(data: Path, runs: int, codecs: dict[str, Codec]) -> dict[str, DatasetResult]:
-    """Measure every codec on every grid of ``data`` (see the module docstring).
+    """Measure every codec on the seed's three grids in ``data``.
 
     Raises:
         ConfigError: A grid is missing or ``runs`` is not positive.
     """
     if runs < 1:
         raise ConfigError(f"--runs must be at least 1, got {runs}")
-    results: dict[str, DatasetResult] = {}
-    names = list(codecs)
-    for key, fname in DATASETS.items():
-        path = data / fname
-        if not path.is_file():
-            raise ConfigError(f"{path}: grid missing from data folder {data}")
-        header = read_pgm_header(path)
-        raw = raster_bytes(path)
-        res = DatasetResult(path, header.width, header.height, len(raw),
-                            conditional_entropy_bytes(raw, header.width))
-        for name in names:
-            payload, _, _ = _verified_roundtrip(name, codecs[name], raw, header.width)
-            res.codecs[name] = CodecResult(len(payload))
-        for r in range(runs):
-            for i in range(len(names)):
-                name = names[(r + i) % len(names)]
-                payload, tc, td = _verified_roundtrip(name, codecs[name], raw, header.width)
-                cr = res.codecs[name]
-                if len(payload) != cr.payload_bytes:
-                    raise CodecError(f"{name}: payload size changed between runs")
-                cr.tc_ns.append(tc)
-                cr.td_ns.append(td)
-        results[key] = res
-    return results
+    return measure(seed_grids(data), runs, codecs)
+
+
+def smaller_means(summaries: Mapping[str, Mapping[str, Mapping[str, float]]]
+                  ) -> dict[str, dict[str, float]]:
+    """The seed's Fig. 3.5: per codec, mean R and E over :data:`SMALLER`, ours and the seed's.
+
+    Args:
+        summaries: Dataset key → codec → its :meth:`CodecResult.summary` (the JSON's
+            ``datasets[key]["codecs"]``).
+
+    Returns:
+        Codec → ``ratio``/``E`` (ours, when measured on all three smaller grids) and
+        ``seed_ratio``/``seed_E`` (when the seed gives all three: not zstd, brotli, mrgs).
+        Empty when a smaller grid was not measured.
+    """
+    if not all(k in summaries for k in SMALLER):
+        return {}
+    ours = [n for n in summaries[SMALLER[0]] if all(n in summaries[k] for k in SMALLER)]
+    out: dict[str, dict[str, float]] = {}
+    for name in [*ours, *(n for n in UNAVAILABLE if n not in ours)]:
+        rec: dict[str, float] = {}
+        if name in ours:
+            rec["ratio"] = statistics.fmean(summaries[k][name]["ratio"] for k in SMALLER)
+            rec["E"] = statistics.fmean(summaries[k][name]["E"] for k in SMALLER)
+        if all(name in SEED_TABLE[k] for k in SMALLER):
+            rec["seed_ratio"] = statistics.fmean(SEED_TABLE[k][name][0] for k in SMALLER)
+            rec["seed_E"] = statistics.fmean(SEED_TABLE[k][name][1] for k in SMALLER)
+        if rec:
+            out[name] = rec
+    return out
+
+
+def _summaries(results: Mapping[str, DatasetResult]) -> dict[str, dict[str, dict[str, float]]]:
+    return {k: {n: c.summary(r.size) for n, c in r.codecs.items()} for k, r in results.items()}
+
+
+def _fmt(value: float | None) -> str:
+    return "" if value is None else f"{value:.3f}"
 
 
 def _table(key: str, res: DatasetResult) -> Any:
     from rich.table import Table
 
     seed = SEED_TABLE.get(key, {})
-    t = Table(title=f"{key}: {res.width}×{res.height} = {res.size} bytes "
-              f"(Table 3.1 layout; seed columns from the seed's Table 3.1)")
-    for col in ("codec", "R", "E", "T_c ms", "σ_c", "T_d ms", "σ_d", "seed R", "seed E"):
+    where = f", {res.info['resolution']:.4f} m cells" if "resolution" in res.info else ""
+    t = Table(title=f"{key}: {res.width}×{res.height} = {res.size:,} bytes{where}, "
+              f"{res.runs} runs; seed: {SEED_BYTES.get(key, 0):,} bytes"
+              f"{' (seed E from R, T_c, T_d)' if key in SEED_E_DERIVED else ''}")
+    for col in ("codec", "R", "E", "T_c ms", "σ_c", "T_d ms", "σ_d", "seed R", "seed E",
+                "seed T_c", "seed T_d"):
         t.add_column(col, justify="left" if col == "codec" else "right")
-    for name, cr in res.codecs.items():
-        s = cr.summary(res.size)
+    for name in [*res.codecs, *UNAVAILABLE]:
         ref = seed.get(name)
-        t.add_row(name, f"{s['ratio']:.3f}", f"{s['E']:.3f}", f"{s['tc_ms']:.3f}",
-                  f"{s['sd_c']:.3f}", f"{s['td_ms']:.3f}", f"{s['sd_d']:.3f}",
-                  f"{ref[0]:.3f}" if ref else "", f"{ref[1]:.3f}" if ref else "")
-    for name in UNAVAILABLE:
-        ref = seed.get(name)
-        t.add_row(name, "unavailable", "", "", "", "", "",
-                  f"{ref[0]:.3f}" if ref else "", f"{ref[1]:.3f}" if ref else "")
+        refs = [_fmt(ref[i]) if ref else "" for i in (0, 1, 2, 4)]
+        if name in res.codecs:
+            s = res.codecs[name].summary(res.size)
+            t.add_row(name, *(f"{s[c]:.3f}" for c in ("ratio", "E", "tc_ms", "sd_c", "td_ms",
+                                                      "sd_d")), *refs)
+        else:
+            t.add_row(name, "unavailable", "", "", "", "", "", *refs)
     bound = res.entropy_bound_bytes
-    t.add_row("entropy bound", f"{res.size / bound:.3f}" if bound else "inf", "", "", "", "", "",
-              "", "", end_section=True)
+    t.add_row("entropy bound", f"{res.size / bound:.3f}" if bound else "inf",
+              *([""] * 9), end_section=True)
     t.caption = (f"entropy bound: n·H(X | W,NW,N,NE,WW,NN) = {bound:,.0f} bytes; "
                  f"best mrgs ratio / bound ratio = "
                  f"{_best_mrgs_ratio(res) / (res.size / bound) if bound else 0:.3f}")
+    return t
+
+
+def _means_table(means: Mapping[str, Mapping[str, float]]) -> Any:
+    from rich.table import Table
+
+    t = Table(title="Fig. 3.5: means over the three smaller grids (intel, aces, csail)")
+    for col in ("codec", "mean R", "mean E", "seed mean R", "seed mean E"):
+        t.add_column(col, justify="left" if col == "codec" else "right")
+    for name, m in means.items():
+        t.add_row(name, *(_fmt(m.get(c)) for c in ("ratio", "E", "seed_ratio", "seed_E")))
     return t
 
 
@@ -242,12 +389,21 @@ def targets(results: dict[str, DatasetResult]) -> dict[str, dict[str, Any]]:
 
 
 def plot(results: dict[str, DatasetResult], path: Path) -> None:
-    """Figs. 3.4/3.5 of the seed: E (a) and R (b) per codec and grid, log scale, to a PNG."""
-    plot_json({k: r.to_json() for k, r in results.items()}, path)
+    """Figs. 3.4 and 3.5 of the seed to one PNG (see :func:`plot_json`)."""
+    plot_json({k: r.to_json(k) for k, r in results.items()}, path)
+
+
+def _style(i: int, name: str, colours: Any, ours: Any) -> dict[str, Any]:
+    mine = name.startswith("mrgs-")
+    return {"color": next(ours, "crimson") if mine else colours(i % 20),
+            "marker": "o" if mine else ".", "linestyle": "-" if mine else "--",
+            "linewidth": 2.5 if mine else 1.2}
 
 
 def plot_json(datasets: dict[str, dict[str, Any]], path: Path) -> None:
-    """:func:`plot` from the ``datasets`` part of the benchmark's JSON."""
+    """Fig. 3.4 (E and R per codec against grid size, log scales) and Fig. 3.5 (means of
+    E and R over the three smaller grids, ours beside the seed's) from the JSON's
+    ``datasets``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -256,52 +412,111 @@ def plot_json(datasets: dict[str, dict[str, Any]], path: Path) -> None:
     keys = sorted(datasets, key=lambda k: datasets[k]["bytes"])
     names = list(datasets[keys[0]]["codecs"]) if keys else []
     colours = plt.get_cmap("tab20")
-    fig, axes = plt.subplots(1, 2, figsize=(15, 6))
+    fig, axes = plt.subplots(2, 2, figsize=(16, 11))
     xs = [datasets[k]["bytes"] / 1e6 for k in keys]
     ours = iter(["crimson", "black", "darkviolet", "darkorange"])
     for i, name in enumerate(names):
-        colour = next(ours, "crimson") if name.startswith("mrgs-") else colours(i % 20)
-        style = {"color": colour, "marker": "o" if name.startswith("mrgs-") else ".",
-                 "linestyle": "-" if name.startswith("mrgs-") else "--",
-                 "linewidth": 2.5 if name.startswith("mrgs-") else 1.2}
-        axes[0].plot(xs, [datasets[k]["codecs"][name]["E"] for k in keys], label=name, **style)
-        axes[1].plot(xs, [datasets[k]["codecs"][name]["ratio"] for k in keys], label=name,
-                     **style)
-    axes[1].plot(xs, [datasets[k]["entropy_bound_ratio"] for k in keys], "k:", linewidth=2,
-                 label="entropy bound")
-    for ax, ylabel, title in ((axes[0], "E = R / (T_c + T_d)  [1/ms]", "(a) temporal efficiency"),
-                              (axes[1], "R", "(b) compression ratio")):
+        style = _style(i, name, colours, ours)
+        axes[0, 0].plot(xs, [datasets[k]["codecs"][name]["E"] for k in keys], label=name,
+                        **style)
+        axes[0, 1].plot(xs, [datasets[k]["codecs"][name]["ratio"] for k in keys], label=name,
+                        **style)
+    axes[0, 1].plot(xs, [datasets[k]["entropy_bound_ratio"] for k in keys], "k:", linewidth=2,
+                    label="entropy bound")
+    for ax, ylabel, title in ((axes[0, 0], "E = R / (T_c + T_d)  [1/ms]",
+                               "Fig. 3.4a: temporal efficiency"),
+                              (axes[0, 1], "R", "Fig. 3.4b: compression ratio")):
+        ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xticks(xs, [f"{k}\n{x:.2f} MB" for k, x in zip(keys, xs, strict=True)])
+        ax.set_xticks(xs, [f"{k}\n{x:.2f} MB" for k, x in zip(keys, xs, strict=True)],
+                      fontsize=7)
+        ax.minorticks_off()
         ax.set_ylabel(ylabel)
         ax.set_title(title)
         ax.grid(True, which="both", alpha=0.3)
-    axes[1].legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8)
+    axes[0, 1].legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8)
+    means = smaller_means({k: d["codecs"] for k, d in datasets.items()})
+    _bars(axes[1, 0], means, "E", "Fig. 3.5a: mean E, three smaller grids")
+    _bars(axes[1, 1], means, "ratio", "Fig. 3.5b: mean R, three smaller grids")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _bars(ax: Any, means: Mapping[str, Mapping[str, float]], what: str, title: str) -> None:
+    import numpy as np
+
+    names = list(means)
+    x = np.arange(len(names))
+    ax.bar(x - 0.2, [means[n].get(what, 0.0) for n in names], 0.4, label="mrgs (this run)")
+    ax.bar(x + 0.2, [means[n].get(f"seed_{what}", 0.0) for n in names], 0.4, label="seed")
+    ax.set_xticks(x, names, rotation=60, fontsize=8)
+    ax.set_yscale("log")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    ax.grid(True, axis="y", which="both", alpha=0.3)
+
+
+def _codecs(wanted: Sequence[str] | None) -> dict[str, Codec]:
+    if not wanted:
+        return dict(CODECS)
+    unknown = [n for n in wanted if n not in CODECS]
+    if unknown:
+        raise ConfigError(f"unknown codec(s) {', '.join(unknown)}; known: {', '.join(CODECS)}")
+    return {n: CODECS[n] for n in wanted}
+
+
+def _killian_targets(spec: str) -> dict[str, int]:
+    parts = [p.strip() for p in spec.split(",") if p.strip()]
+    if parts == ["none"]:
+        return {}
+    bad = [p for p in parts if f"killian-{p}" not in KILLIAN]
+    if bad or not parts:
+        raise ConfigError(f"--killian {spec!r}: give low, high, low,high or none")
+    return {f"killian-{p}": KILLIAN[f"killian-{p}"] for p in parts}
+
+
+def _inputs(args: argparse.Namespace) -> tuple[dict[str, GridInput], dict[str, int]]:
+    data = Path(args.data) if args.data else default_data_dir()
+    if not data.is_dir():
+        raise ConfigError(f"--data {data}: no such folder (it must hold intel/aces/csail.pgm)")
+    inputs = seed_grids(data)
+    runs = dict.fromkeys(inputs, args.runs)
+    wanted = _killian_targets(args.killian)
+    if wanted:
+        if args.killian_file:
+            path = Path(args.killian_file)
+        else:
+            root = shared_data_dir()
+            if root is None:
+                raise ConfigError("shared data folder not found: set MRGS_DATA, pass "
+                                  "--killian-file PATH or --killian none")
+            path = root / KILLIAN_FILE
+        killian = killian_inputs(path, wanted, args.killian_scans)
+        inputs.update(killian)
+        runs.update(dict.fromkeys(killian, args.killian_runs))
+    return inputs, runs
 
 
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``mrgs bench compression``."""
     from rich.console import Console
 
-    data = Path(args.data) if args.data else default_data_dir()
-    if not data.is_dir():
-        raise ConfigError(f"--data {data}: no such folder (it must hold intel/aces/csail.pgm)")
-    codecs = dict(CODECS)
-    if args.codec:
-        unknown = [n for n in args.codec if n not in CODECS]
-        if unknown:
-            raise ConfigError(f"unknown codec(s) {', '.join(unknown)}; known: {', '.join(CODECS)}")
-        codecs = {n: CODECS[n] for n in args.codec}
+    codecs = _codecs(args.codec)
+    if args.runs < 1 or args.killian_runs < 1:
+        raise ConfigError(f"--runs and --killian-runs must be at least 1, got {args.runs} "
+                          f"and {args.killian_runs}")
+    inputs, runs = _inputs(args)
     console = Console()
     if not console.is_terminal or console.width < 120:
-        console = Console(width=120)
+        console = Console(width=140)
     warm = warm_up(codecs)
-    results = run_bench(data, args.runs, codecs)
+    results = measure(inputs, runs, codecs)
     for key, res in results.items():
         console.print(_table(key, res))
+    means = smaller_means(_summaries(results))
+    if means:
+        console.print(_means_table(means))
     for name, why in UNAVAILABLE.items():
         console.print(f"{name}: unavailable: {why}")
     jit = {n: round(t, 1) for n, t in warm.items() if n.startswith("mrgs-")}
@@ -312,8 +527,9 @@ def run(args: argparse.Namespace) -> int:
                       f"{t['dominates'] or 'none'}; stretch (R ≥ bound/1.5, E ≥ 2·lz4): "
                       f"{t['stretch'] or 'none'}")
     if args.json:
-        doc = {"runs": args.runs, "first_call_ms": warm, "targets": tg,
-               "datasets": {k: r.to_json() for k, r in results.items()}}
+        doc = {"runs": args.runs, "killian_runs": args.killian_runs, "first_call_ms": warm,
+               "targets": tg, "smaller_means": means,
+               "datasets": {k: r.to_json(k) for k, r in results.items()}}
         Path(args.json).write_text(json.dumps(doc, indent=2))
     if args.plot:
         plot(results, Path(args.plot))
@@ -323,12 +539,23 @@ def run(args: argparse.Namespace) -> int:
 def register(sub: Any) -> None:
     """Add ``mrgs bench compression``."""
     p: argparse.ArgumentParser = sub.add_parser(
-        "compression", help="grid codecs: the seed's Table 3.1 and Figs. 3.4/3.5",
+        "compression", help="grid codecs: the seed's Table 3.1, appendix Tables 1-2, "
+                            "Figs. 3.4/3.5",
         description=__doc__.split("\n\n")[0] if __doc__ else None)
     p.add_argument("--data", metavar="DIR",
                    help="folder with intel.pgm, aces.pgm, csail.pgm "
                         "(default: <shared data>/seed_grids/mrgs_compression_benchmark)")
-    p.add_argument("--runs", type=int, default=100, help="timed runs per codec and grid")
+    p.add_argument("--runs", type=int, default=100,
+                   help="timed runs per codec on intel, aces and csail")
+    p.add_argument("--killian", default="low,high", metavar="low,high|none",
+                   help="Killian Court grids to build and measure (default: low,high)")
+    p.add_argument("--killian-file", metavar="G2O",
+                   help=f"the Killian g2o file (default: <shared data>/{KILLIAN_FILE})")
+    p.add_argument("--killian-runs", type=int, default=3,
+                   help="timed runs per codec on the Killian grids (the high one is 50 MB: "
+                        "one run of every codec takes minutes on 2 cores)")
+    p.add_argument("--killian-scans", type=int, metavar="N",
+                   help="build the Killian grids from the first N scans only (smoke tests)")
     p.add_argument("--codec", action="append", help="only this codec (repeatable)")
     p.add_argument("--json", metavar="PATH", help="write the results as JSON")
     p.add_argument("--plot", metavar="PATH.png", help="draw Figs. 3.4/3.5 to a PNG")

@@ -187,7 +187,7 @@ class Mapper:
         """Add scans (poses in the map's world frame) to the map."""
         if len(scans) == 0:
             return
-        start, free_end, end, hit, scan_of = self._segments(scans)
+        start, free_end, end, hit, scan_of = self.segments(scans)
         counts = traversal_counts(start, free_end, self.config.resolution)
         per_scan = np.bincount(scan_of, weights=counts, minlength=len(scans))
         for a, b in self._batches(per_scan):
@@ -208,9 +208,13 @@ class Mapper:
             yield a, min(b, n)
             a = min(b, n)
 
-    def _segments(self, scans: Scans) -> tuple[FloatArray, FloatArray, FloatArray,
-                                               npt.NDArray[np.bool_], npt.NDArray[np.int64]]:
-        """Beams to trace: start, end of free space, end point, whether it is a hit, scan."""
+    def segments(self, scans: Scans) -> tuple[FloatArray, FloatArray, FloatArray,
+                                              npt.NDArray[np.bool_], npt.NDArray[np.int64]]:
+        """Beams to trace: start, end of free space, end point, whether it is a hit, scan.
+
+        Every cell this configuration's map of ``scans`` knows lies in the bounding box
+        of the starts and end points (see :func:`mrgs.mapping.extent.cropped_shape`).
+        """
         cfg = self.config
         valid = scans.valid()
         with np.errstate(invalid="ignore"):
