@@ -54,6 +54,9 @@ def test_the_body_clears_and_no_wall_does() -> None:
     assert (out.grid.data[body & ~walls] == 0).all()        # every body cell clears
     assert out.cleared == {"a": int(np.count_nonzero(body & ~walls))}
     assert out.total == out.cleared["a"] > 0
+    # the wall cells within the radius of the path are the ones the own map protected
+    near_wall = walls & swept_mask(complete, _path()[:, :2], 0.3)
+    assert out.protected["a"] >= int(np.count_nonzero(near_wall)) > 0
 
 
 def test_the_own_margin_absorbs_a_one_cell_misplacement() -> None:

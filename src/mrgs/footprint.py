@@ -74,10 +74,18 @@ class Teammate(NamedTuple):
 
 
 class FootprintResult(NamedTuple):
-    """The complete map with teammates' footprints cleared, and the counts."""
+    """The complete map with teammates' footprints cleared, and the counts.
+
+    Attributes:
+        grid: The filtered copy of the complete map.
+        cleared: Robot -> cells it cleared.
+        protected: Robot -> occupied cells within its radius that its own map's walls
+            kept (rule 3 of the module docstring).
+    """
 
     grid: OccupancyGrid
     cleared: dict[str, int]
+    protected: dict[str, int]
 
     @property
     def total(self) -> int:
@@ -160,7 +168,8 @@ def clear_footprints(complete: OccupancyGrid, teammates: Mapping[str, Teammate],
 
     Returns:
         The filtered copy of ``complete`` and, per robot, the cells it cleared (a cell
-        cleared by two robots counts for the first, in id order).
+        cleared by two robots counts for the first, in id order) and those its own
+        walls protected.
 
     Raises:
         ConfigError: A negative radius or margin.
@@ -170,6 +179,7 @@ def clear_footprints(complete: OccupancyGrid, teammates: Mapping[str, Teammate],
         raise ConfigError(f"own_margin must be >= 0, got {own_margin}")
     data = complete.data.copy()
     cleared: dict[str, int] = {}
+    protected: dict[str, int] = {}
     for robot in sorted(teammates):
         mate = teammates[robot]
         traj = np.asarray(mate.trajectory, dtype=np.float64)
@@ -177,9 +187,10 @@ def clear_footprints(complete: OccupancyGrid, teammates: Mapping[str, Teammate],
             raise GeometryError(f"{robot}: trajectory must be (N, 2) or (N, 3), got "
                                 f"{traj.shape}")
         swept = swept_mask(complete, traj[:, :2], radius)
-        clear = swept & (data >= _OCC)
-        if clear.any():
-            clear &= ~_own_occupied(complete, mate, own_margin)
+        candidates = swept & (data >= _OCC)
+        clear = candidates & ~_own_occupied(complete, mate, own_margin) \
+            if candidates.any() else candidates
         data[clear] = FREE
         cleared[robot] = int(np.count_nonzero(clear))
-    return FootprintResult(complete.with_data(data), cleared)
+        protected[robot] = int(np.count_nonzero(candidates)) - cleared[robot]
+    return FootprintResult(complete.with_data(data), cleared, protected)

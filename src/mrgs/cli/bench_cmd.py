@@ -14,7 +14,7 @@ __all__ = ["BENCHES", "register"]
 
 #: Benchmark modules under ``mrgs.bench``.
 BENCHES: tuple[str, ...] = ("mapper", "fusion", "stream", "transport", "compression", "posegraph",
-                             "faults", "tree")
+                             "faults", "tree", "arena")
 
 
 def register(sub: Any) -> None:
