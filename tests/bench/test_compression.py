@@ -122,7 +122,8 @@ def test_killian_grid_smoke(data_file: Callable[[str], Path]) -> None:
 
 
 def test_killian_targets_are_the_seed_sizes_less_the_pgm_header() -> None:
-    assert KILLIAN == {"killian-low": 9_732_098, "killian-high": 49_561_602}
+    assert KILLIAN == {"killian-low": 9_732_096, "killian-high": 49_561_600}
+    assert 49_561_600 == 7040 * 7040
 
 
 def test_bad_killian_choice_is_a_clear_error(data_file: Callable[[str], Path],

@@ -60,9 +60,13 @@ DATASETS: dict[str, str] = {"intel": "intel.pgm", "aces": "aces.pgm", "csail": "
 #: The Killian Court g2o file, relative to the shared data folder.
 KILLIAN_FILE = "mit-killian/killian.g2o.gz"
 
-#: Bytes of the header of a GIMP-written PGM with 4-digit sides, as the seed's ACES and
-#: CSAIL files have (their file sizes are exactly raster + 56).
-SEED_PGM_HEADER = 56
+#: Bytes of the PGM header of the seed's Killian files. The seed gives file sizes (its
+#: Intel, ACES and CSAIL files are raster + a 54/56-byte GIMP header). A 56-byte header
+#: would leave 9,732,098 = 2 x 4,866,049 (prime) raster bytes for the low grid: no image
+#: has that shape. ROS map_saver's 58-byte header ("P5", "# CREATOR: Map_generator.cpp
+#: 0.050 m/pix", 4-digit sides, "255") leaves 9,732,096 = 2^15 3^3 11 and 49,561,600 =
+#: 7040^2 (a square, uncropped GMapping map), so that is the header assumed here.
+SEED_PGM_HEADER = 58
 
 #: Killian dataset → raster bytes to build: the seed's file size less its PGM header.
 KILLIAN: dict[str, int] = {k: SEED_BYTES[k] - SEED_PGM_HEADER
