@@ -28,6 +28,7 @@ BENCHES: dict[str, str] = {
     "faults": "robot processes in network namespaces under loss, rate limits, "
               "partitions, a chain, kill -9, strangers and garbage (root)",
     "tree": "merge tree on real robot teams split from logs, against ground truth",
+    "arena": "the seed's MRL arena experiment: 3 SLAMs, 2 robots, ground-truth layout",
     "startup": "wall time of mrgs --help and mrgs align --help (the CLI's import cost)",
 }
 
