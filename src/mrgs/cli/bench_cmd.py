@@ -23,7 +23,7 @@ BENCHES: dict[str, str] = {
     "fusion": "map alignment on real partial maps with ground truth",
     "stream": "map-stream bytes: seed scheme vs mrgs (Table 5.1)",
     "transport": "DROP vs BLOCK vs pacing vs tiles on a slow netns link (root)",
-    "compression": "grid codecs: the seed's Table 3.1 and Figs. 3.4/3.5",
+    "compression": "grid codecs: the seed's Table 3.1, appendix Tables 1-2, Figs. 3.4/3.5",
     "posegraph": "pose-graph optimisation of raw logs with ground-truth relations",
     "faults": "robot processes in network namespaces under loss, rate limits, "
               "partitions, a chain, kill -9, strangers and garbage (root)",
