@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -51,3 +57,67 @@ def test_latency_counts_first_inclusion_of_that_version_or_newer() -> None:
     assert lat == pytest.approx([0.5, 1.0, 10.5])
     assert percentile(lat, 50) == pytest.approx(1.0)
     assert percentile([], 95) is None
+
+
+def _robots_of(out: Path) -> list[int]:
+    """Pids of the live ``mrgs robot`` processes writing under ``out`` (zombies excluded)."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            argv = (proc / "cmdline").read_bytes().split(b"\0")
+            state = (proc / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z" and b"robot" in argv and any(a.startswith(str(out).encode())
+                                                     for a in argv):
+            pids.append(int(proc.name))
+    return pids
+
+
+def _poll(pred: Callable[[], bool], timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while not pred():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.1)
+    return True
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs /proc")
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGKILL])
+def test_stopped_mission_leaves_no_robot_running(tmp_path: Path, signum: int) -> None:
+    out = tmp_path / "m"
+    mission = subprocess.Popen(
+        [sys.executable, "-m", "mrgs", "mission", "--out", str(out), "--speed", "1"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        assert _poll(lambda: all((out / f"isr_small{i}" / "status.json").exists()
+                                 for i in (1, 2, 3)) or mission.poll() is not None, 120)
+        assert mission.poll() is None, mission.communicate()[1].decode(errors="replace")
+        assert len(_robots_of(out)) == 3
+        mission.send_signal(signum)
+        # The spec: no robot of the mission is alive 5 s after the signal.
+        gone = _poll(lambda: not _robots_of(out), 5.0)
+        assert gone, f"robots still running 5 s after {signal.Signals(signum).name}"
+        mission.wait(60)
+    finally:
+        for pid in _robots_of(out):
+            os.kill(pid, signal.SIGKILL)
+        if mission.poll() is None:
+            mission.kill()
+            mission.wait(10)
+    if signum == signal.SIGKILL:
+        # No report from a killed mission: each robot's log says why it stopped.
+        for i in (1, 2, 3):
+            log = (out / f"isr_small{i}" / "robot.log").read_text()
+            assert "is gone: stopping" in log, log
+    else:
+        doc = json.loads((out / "report.json").read_text())
+        assert doc["reason"] == "interrupted" and doc["converged"] is False
+        assert doc["signal"] == signal.Signals(signum).name
+        assert mission.returncode == 128 + signum
+    for i in (1, 2, 3):   # every robot wrote its final status on the way out
+        assert RobotStatus.read(out / f"isr_small{i}" / "status.json").robot == f"isr_small{i}"

@@ -13,13 +13,8 @@ transforms they report.
 from __future__ import annotations
 
 import math
-import os
-import secrets
-import signal
 import socket
 import subprocess
-import sys
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +22,8 @@ from typing import Any
 
 from mrgs.datasets import bundled, bundled_dir, shared_data_dir
 from mrgs.errors import ConfigError, DataError
+from mrgs.node import launch
+from mrgs.node.launch import TeamLauncher
 from mrgs.status import RobotStatus
 
 __all__ = [
@@ -94,12 +91,13 @@ class MissionReport:
     latency_s: dict[str, float | None] = field(default_factory=dict)
     duration_s: float = 0.0
     reason: str = ""
+    signal: str | None = None   # the signal that interrupted the mission
 
     def to_dict(self) -> dict[str, Any]:
         """The ``--json`` document."""
         return {"converged": self.converged, "robots": self.robots,
                 "latency_s": self.latency_s, "duration_s": self.duration_s,
-                "reason": self.reason}
+                "reason": self.reason, "signal": self.signal}
 
 
 def _sources(dataset: str, robots: int | None, every: int) -> list[tuple[str, str, tuple[int, int]
@@ -182,29 +180,13 @@ def _free_ports(n: int) -> list[int]:
 def robot_argv(plan: RobotPlan, cfg: MissionConfig, team: str, key_file: Path, port: int,
                connect: Sequence[int]) -> list[str]:
     """The command line of one robot process."""
-    argv = [sys.executable, "-m", "mrgs", "robot", "--robot-id", plan.robot_id,
-            "--team", team, "--team-key-file", str(key_file), "--mode", plan.mode,
-            "--out", str(cfg.out / plan.robot_id), "--listen", f"tcp/127.0.0.1:{port}",
-            "--no-multicast", "--speed", str(cfg.speed), "--every", str(cfg.every),
-            "--method", cfg.method]
-    for p in connect:
-        argv += ["--connect", f"tcp/127.0.0.1:{p}"]
-    if plan.source is not None:
-        argv += ["--source", plan.source]
+    extra = ["--every", str(cfg.every), "--method", cfg.method]
     if plan.run is not None:
-        argv += ["--run", f"{plan.run[0]}/{plan.run[1]}"]
-    return argv
-
-
-def read_statuses(out: Path, plans: Sequence[RobotPlan]) -> dict[str, RobotStatus]:
-    """The latest ``status.json`` of every robot that has written one."""
-    found = {}
-    for p in plans:
-        try:
-            found[p.robot_id] = RobotStatus.read(out / p.robot_id / "status.json")
-        except DataError:
-            continue
-    return found
+        extra += ["--run", f"{plan.run[0]}/{plan.run[1]}"]
+    return launch.robot_argv(team, launch.RobotSpec(
+        plan.robot_id, cfg.out / plan.robot_id, key_file, plan.mode, plan.source,
+        listen=[f"tcp/127.0.0.1:{port}"], connect=[f"tcp/127.0.0.1:{p}" for p in connect],
+        speed=cfg.speed, extra=extra))
 
 
 def convergence(statuses: dict[str, RobotStatus], plans: Sequence[RobotPlan],
@@ -319,55 +301,43 @@ def percentile(values: Sequence[float], q: float) -> float | None:
 
 
 class Mission:
-    """Launch, watch and stop a team of robot processes."""
+    """Launch, watch and stop a team of robot processes (a :class:`TeamLauncher`)."""
 
     def __init__(self, cfg: MissionConfig) -> None:
         self.cfg = cfg
         self.plans = plan_mission(cfg)
-        self.team = f"mission-{secrets.token_hex(3)}"
-        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.launcher = TeamLauncher(cfg.out, prefix="mission")
+        self.team = self.launcher.team
         self.ports: dict[str, int] = {}
+
+    @property
+    def procs(self) -> dict[str, subprocess.Popen[bytes]]:
+        """The robot processes by robot id."""
+        return self.launcher.procs
 
     def start(self) -> None:
         """Write the team key and start every robot process."""
-        self.cfg.out.mkdir(parents=True, exist_ok=True)
-        key_file = self.cfg.out / "team.key"
-        key_file.write_bytes(secrets.token_bytes(32).hex().encode())
-        os.chmod(key_file, 0o600)
+        key_file = self.launcher.key()
         from mrgs.codec.warm import warm_codecs
 
         warm_codecs()  # one compilation into the on-disk cache, not one per robot at once
         ports = _free_ports(len(self.plans))
         for i, plan in enumerate(self.plans):
             self.ports[plan.robot_id] = ports[i]
-            argv = robot_argv(plan, self.cfg, self.team, key_file, ports[i], ports[:i])
-            (self.cfg.out / plan.robot_id).mkdir(parents=True, exist_ok=True)
-            log = (self.cfg.out / plan.robot_id / "robot.log").open("wb")
-            self.procs[plan.robot_id] = subprocess.Popen(
-                argv, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                start_new_session=True,
-            )
+            self.launcher.start(plan.robot_id, robot_argv(
+                plan, self.cfg, self.team, key_file, ports[i], ports[:i]))
 
     def dead(self) -> list[str]:
         """Robots whose process has exited."""
-        return [r for r, p in self.procs.items() if p.poll() is not None]
+        return self.launcher.dead()
 
     def stop(self, timeout: float = 10.0) -> None:
-        """Ask every robot to stop (SIGINT), then kill what remains."""
-        for p in self.procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + timeout
-        for p in self.procs.values():
-            try:
-                p.wait(max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5)
+        """Ask every robot to stop (SIGTERM), then kill what remains after ``timeout`` s."""
+        self.launcher.stop(timeout)
 
     def statuses(self) -> dict[str, RobotStatus]:
         """The latest status of every robot."""
-        return read_statuses(self.cfg.out, self.plans)
+        return self.launcher.statuses([p.robot_id for p in self.plans])
 
     def report(self, converged: bool, reason: str, duration: float) -> MissionReport:
         """Build the report from the robots' final statuses."""

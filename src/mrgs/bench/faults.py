@@ -29,9 +29,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import json
-import os
-import secrets
 import subprocess
 import sys
 import threading
@@ -40,12 +39,13 @@ from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 from mrgs.datasets import bundled_dir
-from mrgs.errors import ConfigError, DataError, MrgsError
+from mrgs.errors import ConfigError, MrgsError
 from mrgs.mission import RobotPlan, convergence
 from mrgs.netlab import NetLab
+from mrgs.node.launch import RobotSpec, TeamLauncher, robot_argv
 from mrgs.status import RobotStatus
 
 __all__ = ["SCENARIOS", "FaultResult", "Team", "register", "run_scenario"]
@@ -86,6 +86,9 @@ def bag(i: int) -> Path:
 class Team:
     """``mrgs robot`` processes inside the hosts of a lab, and what they report.
 
+    The processes are a :class:`~mrgs.node.launch.TeamLauncher`'s, each started
+    through ``lab.run`` in its host's namespace.
+
     Args:
         lab: The lab whose hosts run the robots.
         root: Folder for the key files and every robot's ``--out``.
@@ -96,78 +99,55 @@ class Team:
         self.lab = lab
         self.root = root
         self.speed = speed
-        self.team = f"faults-{secrets.token_hex(3)}"
+        self.launcher = TeamLauncher(root, prefix="faults")
+        self.team = self.launcher.team
         self.key_file = self._key("team.key")
-        self.procs: dict[str, subprocess.Popen[bytes]] = {}
-        self.argv: dict[str, list[str]] = {}
         self.plans: list[RobotPlan] = []
-        self._logs: list[IO[bytes]] = []
+
+    @property
+    def procs(self) -> dict[str, subprocess.Popen[bytes]]:
+        """The robot processes by robot id."""
+        return self.launcher.procs
+
+    @property
+    def argv(self) -> dict[str, list[str]]:
+        """The last command line of each robot."""
+        return self.launcher.argv
 
     def _key(self, name: str) -> Path:
-        path = self.root / name
-        self.root.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(secrets.token_hex(32).encode())
-        os.chmod(path, 0o600)
-        return path
+        return self.launcher.key(name)
 
     def start(self, robot: str, host: str, source: Path, *, listen: Sequence[str] = (),
               connect: Sequence[str] = (), key_file: Path | None = None,
               extra: Sequence[str] = (), member: bool = True) -> subprocess.Popen[bytes]:
         """Start one robot; ``member=False`` keeps it out of the convergence check."""
-        h = self.lab.host(host)
-        argv = [sys.executable, "-m", "mrgs", "-v", "robot", "--robot-id", robot,
-                "--team", self.team, "--team-key-file", str(key_file or self.key_file),
-                "--source", str(source),
-                "--out", str(self.root / robot), "--no-multicast", "--lease", "3",
-                "--speed", str(self.speed)]
-        for ep in listen or [h.endpoint(PORT)]:
-            argv += ["--listen", ep]
-        for ep in connect:
-            argv += ["--connect", ep]
-        argv += list(extra)
-        self.argv[robot] = argv
+        argv = robot_argv(self.team, RobotSpec(
+            robot, self.root / robot, key_file or self.key_file, source=str(source),
+            listen=list(listen) or [self.lab.host(host).endpoint(PORT)], connect=connect,
+            speed=self.speed, extra=["--lease", "3", *extra], verbose=True))
         if member:
             self.plans.append(RobotPlan(robot, "distributed", str(source)))
-        return self._spawn(robot, host)
-
-    def _spawn(self, robot: str, host: str) -> subprocess.Popen[bytes]:
-        (self.root / robot).mkdir(parents=True, exist_ok=True)
-        log = (self.root / robot / "robot.log").open("ab")
-        self._logs.append(log)
-        proc = self.lab.run(host, self.argv[robot], stdout=log, stderr=subprocess.STDOUT,
-                            stdin=subprocess.DEVNULL)
-        self.procs[robot] = proc
-        return proc
+        return self.launcher.start(robot, argv, functools.partial(self.lab.run, host))
 
     def kill9(self, robot: str) -> None:
         """``kill -9`` one robot and reap it."""
-        proc = self.procs[robot]
-        proc.kill()
-        proc.wait(10)
+        self.launcher.kill9(robot)
 
     def restart(self, robot: str, host: str) -> None:
         """Start ``robot`` again with its last command line (a new epoch)."""
-        self._spawn(robot, host)
+        self.launcher.restart(robot)
 
     def dead(self) -> list[str]:
         """Robots whose process has exited."""
-        return [r for r, p in self.procs.items() if p.poll() is not None]
+        return self.launcher.dead()
 
     def status(self, robot: str) -> RobotStatus | None:
         """The latest ``status.json`` of one robot."""
-        try:
-            return RobotStatus.read(self.root / robot / "status.json")
-        except DataError:
-            return None
+        return self.launcher.status(robot)
 
     def statuses(self) -> dict[str, RobotStatus]:
         """The latest status of every member."""
-        out = {}
-        for p in self.plans:
-            st = self.status(p.robot_id)
-            if st is not None:
-                out[p.robot_id] = st
-        return out
+        return self.launcher.statuses([p.robot_id for p in self.plans])
 
     def converged(self) -> tuple[bool, str]:
         """:func:`mrgs.mission.convergence` over the members."""
@@ -216,10 +196,7 @@ class Team:
 
     def log_tail(self, robot: str, n: int = 1500) -> str:
         """The end of one robot's log."""
-        try:
-            return (self.root / robot / "robot.log").read_text(errors="replace")[-n:]
-        except OSError:
-            return "(no log)"
+        return self.launcher.log_tail(robot, n)
 
     def rejected(self) -> dict[str, int]:
         """Rejections counted by the members, summed by reason."""
@@ -229,9 +206,8 @@ class Team:
         return dict(total)
 
     def close(self) -> None:
-        """Close the log files (the lab kills the processes)."""
-        for log in self._logs:
-            log.close()
+        """Stop the robots (SIGTERM, then SIGKILL), close the logs and lifelines."""
+        self.launcher.stop(5)
 
 
 def star(lab: NetLab, team: Team, names: Sequence[str] = ROBOTS) -> None:

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import signal
-import threading
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +45,7 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``mrgs dashboard`` until interrupted."""
     from mrgs.dashboard import DashboardState, StatusFolderSource, TransportSource, serve
+    from mrgs.node.launch import StopSignals
 
     if not args.team and not args.status:
         raise ConfigError("mrgs dashboard needs --team (observe over Zenoh) or --status DIR")
@@ -76,13 +75,8 @@ def run(args: argparse.Namespace) -> int:
         server = serve(state, args.host, args.port)
         stoppers.append(server)
         print(f"mrgs dashboard: {server.url}", flush=True)
-        done = threading.Event()
-        previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
-        try:
-            while not done.wait(1.0):
-                pass
-        finally:
-            signal.signal(signal.SIGTERM, previous)
+        with StopSignals() as signals:   # SIGTERM, SIGINT, SIGHUP: close and exit 0
+            signals.event.wait()
     finally:
         for s in reversed(stoppers):
             (s.stop if hasattr(s, "stop") else s.close)()

@@ -54,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from mrgs.mission import Mission, MissionConfig, convergence
+    from mrgs.node.launch import StopSignals
 
     cfg = MissionConfig(dataset=args.dataset, robots=args.robots, mode=args.mode,
                         speed=args.speed, out=args.out,
@@ -75,15 +76,16 @@ def run(args: argparse.Namespace) -> int:
         server = serve(state, port=args.port,
                        sources=[StatusFolderSource([cfg.out], state).start()])
         console.print(f"dashboard: {server.url}")
-    mission.start()
+    signals = StopSignals().install()   # SIGTERM, SIGINT, SIGHUP: stop the robots, report
     converged, reason = False, "not started"
     replay_end: float | None = None
     try:
+        mission.start()
         with Progress(TextColumn("{task.description}"), BarColumn(),
                       TextColumn("{task.fields[why]}"), TimeElapsedColumn(),
                       console=console, transient=False) as bar:
             task = bar.add_task("replaying", total=len(mission.plans), why="")
-            while True:
+            while not signals.event.is_set():
                 statuses = mission.statuses()
                 done = sum(1 for p in mission.plans
                            if (s := statuses.get(p.robot_id)) is not None and s.source_done)
@@ -102,10 +104,15 @@ def run(args: argparse.Namespace) -> int:
                 if replay_end is not None and time.monotonic() - replay_end > cfg.timeout:
                     reason = f"did not converge within {cfg.timeout:.0f} s: {reason}"
                     break
-                time.sleep(0.5)
+                signals.event.wait(0.5)
     finally:
         mission.stop()
+        signals.restore()
+    if signals.event.is_set() and not converged:
+        reason = "interrupted"
+        console.print(f"mission: {signals.name}: robots stopped")
     report = mission.report(converged, reason, time.monotonic() - t0)
+    report.signal = signals.name
     plots = write_plots(mission)
     (cfg.out / "report.json").write_text(json.dumps(report.to_dict(), indent=2))
     table = Table(title=f"mission {'converged' if converged else 'NOT converged'}"
@@ -131,10 +138,12 @@ def run(args: argparse.Namespace) -> int:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report.to_dict(), indent=2))
     if server is not None:
-        if args.linger > 0:
+        if args.linger > 0 and not signals.event.is_set():
             console.print(f"dashboard stays up {args.linger:.0f} s more: {server.url}")
             time.sleep(args.linger)
         server.stop()
+    if signals.signum is not None and not converged:
+        return 128 + signals.signum
     return 0 if converged else 1
 
 

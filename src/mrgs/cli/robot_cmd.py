@@ -6,14 +6,15 @@ import argparse
 import json
 import logging
 import os
-import signal
 from collections.abc import Callable
 from pathlib import Path
-from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mrgs.errors import ConfigError
 from mrgs.geometry import Pose2
+
+if TYPE_CHECKING:
+    from mrgs.node.launch import StopSignals
 
 __all__ = ["read_team_key", "register", "run"]
 
@@ -128,10 +129,13 @@ def run(args: argparse.Namespace) -> int:
     """Run ``mrgs robot``."""
     from mrgs.dam import DamPolicy
     from mrgs.identity import check_robot_id, default_robot_id
+    from mrgs.node.launch import StopSignals, watch_parent
     from mrgs.node.robot import NodeConfig, RobotNode
     from mrgs.node.sources import load_source, parse_source
     from mrgs.transport import ZenohOptions, ZenohTransport
 
+    signals = StopSignals().install()   # from the start: a stop during set-up is kept
+    watch_parent()                       # launched by a team launcher: end with it
     robot_id = check_robot_id(args.robot_id or default_robot_id())
     key = read_team_key(args.team_key_file)
     if args.mode != "central" and not args.source:
@@ -169,10 +173,11 @@ def run(args: argparse.Namespace) -> int:
                 closers.append(_publish_to_ros2(node, args))
             if args.dashboard:
                 closers.append(_serve_dashboard(transport, args.team, key, args.port))
-            _run_node(node, robot_id, args)
+            _run_node(node, robot_id, args, signals)
     finally:
         for close in closers:
             close()
+        signals.restore()
     return 0
 
 
@@ -209,13 +214,13 @@ def _serve_dashboard(transport: Any, team: str, key: bytes, port: int) -> Callab
     return server.stop
 
 
-def _run_node(node: Any, robot_id: str, args: argparse.Namespace) -> None:
-    """Run the node until a signal or ``--duration``."""
+#: Seconds a stopping robot waits for the fusion in progress, so that it exits within 2 s.
+STOP_GRACE = 1.0
 
-    def _stop(signum: int, frame: FrameType | None) -> None:
-        node.stop()
 
-    signal.signal(signal.SIGINT, _stop)
-    signal.signal(signal.SIGTERM, _stop)
+def _run_node(node: Any, robot_id: str, args: argparse.Namespace,
+              signals: StopSignals) -> None:
+    """Run the node until a stop signal (SIGTERM, SIGINT, SIGHUP) or ``--duration``."""
+    signals.then(lambda: node.stop(grace=STOP_GRACE))
     log.info("robot %s (%s) in team %s", robot_id, args.mode, args.team)
     node.run(duration=args.duration)

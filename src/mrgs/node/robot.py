@@ -118,6 +118,7 @@ class RobotNode:
         self.dam = MapDam(cfg.dam)
         self.inbox: Inbox[_Event] = Inbox(4096, Overflow.FIFO)
         self.stop_event = threading.Event()
+        self.stop_grace = 30.0   # seconds run() waits for the fusion in progress at the end
         self._lock = threading.Lock()
         self._team_lock = threading.RLock()
         self._prefix = f"mrgs/{cfg.team}"
@@ -221,9 +222,10 @@ class RobotNode:
             self.stop_event.set()
             if replayer is not None:
                 replayer.join(5)
+            self._flush_dam()
             if self.worker is not None:
-                self.worker.wait_idle(30)
-                self.worker.stop()
+                self.worker.wait_idle(self.stop_grace)
+                self.worker.stop(self.stop_grace)
             self._write_outputs(force=True)
             self._report(final=True)
             for h in reversed(self._handles):
@@ -232,8 +234,10 @@ class RobotNode:
                 except Exception:
                     log.debug("closing a declaration failed", exc_info=True)
 
-    def stop(self) -> None:
-        """Ask :meth:`run` to return."""
+    def stop(self, grace: float | None = None) -> None:
+        """Ask :meth:`run` to return, waiting at most ``grace`` s for a fusion in progress."""
+        if grace is not None:
+            self.stop_grace = grace
         self.stop_event.set()
 
     # ------------------------------------------------------------------ inputs
@@ -295,11 +299,15 @@ class RobotNode:
             with self._lock:
                 self._alive[robot] = False
         elif ev.kind == "done":
-            if self.publisher is not None:
-                out = self.dam.flush()
-                if out is not None:
-                    self._publish_map(out.grid, out.stamp, out.pose)
+            self._flush_dam()
             self._source_done = True
+
+    def _flush_dam(self) -> None:
+        """Publish what the dam holds back (at the source's end, and when stopping)."""
+        if self.publisher is not None and not self._source_done:
+            out = self.dam.flush()
+            if out is not None:
+                self._publish_map(out.grid, out.stamp, out.pose)
 
     def _local(self, item: SourceMap) -> None:
         if item.pose is not None:

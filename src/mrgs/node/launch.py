@@ -1,0 +1,359 @@
+"""Start, watch and stop a team of ``mrgs robot`` processes, and make them end with us.
+
+Launcher side, :class:`TeamLauncher` (used by ``mrgs mission`` and ``mrgs bench
+faults``): writes team key files, builds each robot's command line
+(:func:`robot_argv`), spawns it on this machine or through a ``runner`` (for example
+inside a network namespace), reads its ``status.json``, tells which robots died, and
+stops them all: SIGTERM, a grace period, then SIGKILL.
+
+A robot also ends on its own when its launcher process dies, however it dies (even
+``kill -9``), by two independent means:
+
+* the **lifeline**: a robot's stdin is the read end of a pipe whose write end only the
+  launcher holds. The kernel closes it when the launcher process ends; the robot's
+  watcher thread reads end-of-file and stops the robot as SIGTERM would. This holds
+  through ``ip netns exec`` and on any POSIX system.
+* the Linux **parent-death signal** (``prctl(PR_SET_PDEATHSIG, SIGTERM)``), which the
+  robot sets on itself at start. The kernel sends it when the *thread* that forked
+  the robot ends, not the process, so every robot is forked by one launcher thread
+  that lives as long as the process (:class:`_Spawner`), never by the caller's thread,
+  which may be short-lived.
+
+Robot side: :func:`watch_parent` arms both; :class:`StopSignals` turns SIGTERM, SIGINT
+and SIGHUP into one stop request (``mrgs robot``, ``mrgs dashboard``, ``mrgs mission``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import secrets
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future
+from dataclasses import dataclass
+from pathlib import Path
+from queue import SimpleQueue
+from types import FrameType, TracebackType
+from typing import IO, Any, Self
+
+from mrgs.errors import DataError
+from mrgs.status import RobotStatus
+
+__all__ = [
+    "LIFELINE_ENV",
+    "STOP_SIGNALS",
+    "RobotSpec",
+    "Runner",
+    "StopSignals",
+    "TeamLauncher",
+    "robot_argv",
+    "watch_parent",
+    "write_key",
+]
+
+log = logging.getLogger(__name__)
+
+#: Environment variable naming the launcher's pid; set, the robot's stdin is its lifeline.
+LIFELINE_ENV = "MRGS_LIFELINE"
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+_PR_SET_PDEATHSIG = 1
+
+#: Starts a process: ``runner(argv, **popen_kwargs)`` (default :class:`subprocess.Popen`).
+Runner = Callable[..., "subprocess.Popen[bytes]"]
+
+
+def write_key(path: Path) -> Path:
+    """Write a fresh random team key (64 hex characters) readable by the owner only."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(secrets.token_hex(32).encode())
+    os.chmod(path, 0o600)
+    return path
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """One robot process: what :func:`robot_argv` turns into a command line.
+
+    ``out`` is its ``--out`` (status, complete map, local maps), ``source`` its
+    ``--source`` (``None`` for a central robot); ``extra`` arguments come last.
+    """
+
+    robot_id: str
+    out: Path
+    key_file: Path
+    mode: str = "distributed"
+    source: str | None = None
+    listen: Sequence[str] = ()
+    connect: Sequence[str] = ()
+    speed: float = 1.0
+    extra: Sequence[str] = ()
+    verbose: bool = False
+
+
+def robot_argv(team: str, spec: RobotSpec) -> list[str]:
+    """The ``mrgs robot`` command line of one robot (multicast scouting off)."""
+    argv = [sys.executable, "-m", "mrgs", *(["-v"] if spec.verbose else []), "robot",
+            "--robot-id", spec.robot_id, "--team", team, "--team-key-file",
+            str(spec.key_file), "--mode", spec.mode, "--out", str(spec.out),
+            "--no-multicast", "--speed", str(spec.speed)]
+    for ep in spec.listen:
+        argv += ["--listen", ep]
+    for ep in spec.connect:
+        argv += ["--connect", ep]
+    if spec.source is not None:
+        argv += ["--source", spec.source]
+    return argv + list(spec.extra)
+
+
+class _Spawner:
+    """One daemon thread, alive as long as the process, that forks every robot.
+
+    The parent-death signal fires when the forking thread ends; forking here keeps it
+    tied to the launcher process, whichever thread asks for a robot.
+    """
+
+    def __init__(self) -> None:
+        self._jobs: SimpleQueue[tuple[Callable[[], Any], Future[Any]]] = SimpleQueue()
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+
+    def call(self, fn: Callable[[], Any]) -> Any:
+        with self._lock:
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._run, name="mrgs-spawner",
+                                                daemon=True)
+                self._thread.start()
+        if threading.current_thread() is self._thread:
+            return fn()
+        done: Future[Any] = Future()
+        self._jobs.put((fn, done))
+        return done.result()
+
+    def _run(self) -> None:
+        while True:
+            fn, done = self._jobs.get()
+            try:
+                done.set_result(fn())
+            except BaseException as exc:
+                done.set_exception(exc)
+
+
+_SPAWNER = _Spawner()
+
+
+class TeamLauncher:
+    """Robot processes of one team, each writing to ``<root>/<robot>/``.
+
+    Args:
+        root: Folder of the key files and of every robot's ``--out`` and ``robot.log``.
+        team: Team name (default: ``<prefix>-<random>``).
+        prefix: Prefix of the random team name.
+    """
+
+    def __init__(self, root: Path, team: str | None = None, prefix: str = "team") -> None:
+        self.root = root
+        self.team = team or f"{prefix}-{secrets.token_hex(3)}"
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.argv: dict[str, list[str]] = {}
+        self._runners: dict[str, Runner] = {}
+        self._logs: list[IO[bytes]] = []
+
+    def key(self, name: str = "team.key") -> Path:
+        """A fresh key file ``<root>/<name>`` (see :func:`write_key`)."""
+        return write_key(self.root / name)
+
+    def out(self, robot: str) -> Path:
+        """The output folder of one robot."""
+        return self.root / robot
+
+    def start(self, robot: str, argv: Sequence[str],
+              runner: Runner | None = None) -> subprocess.Popen[bytes]:
+        """Start one robot process (its log appends to ``<root>/<robot>/robot.log``)."""
+        self.argv[robot] = list(argv)
+        self._runners[robot] = runner or subprocess.Popen
+        return self.restart(robot)
+
+    def restart(self, robot: str) -> subprocess.Popen[bytes]:
+        """Start ``robot`` again with its last command line (a new epoch)."""
+        self.out(robot).mkdir(parents=True, exist_ok=True)
+        log_file = (self.out(robot) / "robot.log").open("ab")
+        self._logs.append(log_file)
+        env = {**os.environ, LIFELINE_ENV: str(os.getpid())}
+        argv, runner = self.argv[robot], self._runners[robot]
+        proc: subprocess.Popen[bytes] = _SPAWNER.call(lambda: runner(
+            argv, stdout=log_file, stderr=subprocess.STDOUT, stdin=subprocess.PIPE, env=env,
+            start_new_session=True))
+        self.procs[robot] = proc
+        return proc
+
+    def dead(self) -> list[str]:
+        """Robots whose process has exited."""
+        return [r for r, p in self.procs.items() if p.poll() is not None]
+
+    def kill9(self, robot: str) -> None:
+        """``kill -9`` one robot and reap it."""
+        proc = self.procs[robot]
+        proc.kill()
+        proc.wait(10)
+        _close_lifeline(proc)
+
+    def status(self, robot: str) -> RobotStatus | None:
+        """The latest ``status.json`` of one robot, or ``None``."""
+        try:
+            return RobotStatus.read(self.out(robot) / "status.json")
+        except DataError:
+            return None
+
+    def statuses(self, robots: Sequence[str]) -> dict[str, RobotStatus]:
+        """The latest status of each named robot that has written one."""
+        return {r: st for r in robots if (st := self.status(r)) is not None}
+
+    def log_tail(self, robot: str, n: int = 1500) -> str:
+        """The end of one robot's log."""
+        try:
+            return (self.out(robot) / "robot.log").read_text(errors="replace")[-n:]
+        except OSError:
+            return "(no log)"
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """SIGTERM every robot, wait up to ``timeout`` s for all, then SIGKILL the rest."""
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + timeout
+        for robot, p in self.procs.items():
+            try:
+                p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                log.warning("robot %s did not stop within %.0f s: killing it", robot, timeout)
+                p.kill()
+                p.wait(5)
+        self.close()
+
+    def close(self) -> None:
+        """Close the lifelines and log files (the processes are not waited for)."""
+        for p in self.procs.values():
+            _close_lifeline(p)
+        for f in self._logs:
+            f.close()
+        self._logs.clear()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.stop()
+
+
+def _close_lifeline(proc: subprocess.Popen[bytes]) -> None:
+    if proc.stdin is not None:
+        with contextlib.suppress(OSError):
+            proc.stdin.close()
+
+
+# ---------------------------------------------------------------------- robot side
+
+
+def _set_parent_death_signal(signum: int) -> bool:
+    """``prctl(PR_SET_PDEATHSIG, signum)`` on Linux; False elsewhere or on failure."""
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return int(libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0)) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def watch_parent(stop: Callable[[], None] | None = None) -> bool:
+    """Stop this process when the launcher that started it ends; False if not launched.
+
+    Reads (and removes) :data:`LIFELINE_ENV`. Then: the parent-death signal is SIGTERM
+    (Linux), and a daemon thread waits for end-of-file on stdin, the lifeline. On the
+    launcher's end ``stop`` is called (default: SIGTERM to this process, so the same
+    graceful path runs as for ``kill``).
+    """
+    text = os.environ.pop(LIFELINE_ENV, "")
+    if not text.isdigit():
+        return False
+    parent = int(text)
+    on_death = stop or (lambda: os.kill(os.getpid(), signal.SIGTERM))
+    if os.getppid() == parent:
+        _set_parent_death_signal(signal.SIGTERM)
+
+    def lifeline() -> None:
+        try:
+            while os.read(0, 4096):
+                pass
+        except OSError:
+            pass
+        log.warning("launcher (pid %d) is gone: stopping", parent)
+        on_death()
+
+    threading.Thread(target=lifeline, name="mrgs-lifeline", daemon=True).start()
+    return True
+
+
+class StopSignals:
+    """SIGTERM, SIGINT and SIGHUP as one stop request.
+
+    :meth:`install` on the main thread (elsewhere it does nothing, as Python allows
+    handlers only there); :meth:`then` runs a callback on the first signal, at once if
+    one already came. :attr:`signum` is the signal that came, if any.
+    """
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.signum: int | None = None
+        self._callbacks: list[Callable[[], None]] = []
+        self._previous: dict[int, Any] = {}
+
+    @property
+    def name(self) -> str | None:
+        """``SIGTERM``, ``SIGINT``, ... or ``None``."""
+        return None if self.signum is None else signal.Signals(self.signum).name
+
+    def install(self) -> Self:
+        """Handle the stop signals (until :meth:`restore`)."""
+        if threading.current_thread() is threading.main_thread():
+            for s in STOP_SIGNALS:
+                self._previous[s] = signal.signal(s, self._on_signal)
+        return self
+
+    def then(self, callback: Callable[[], None]) -> None:
+        """Call ``callback`` on the first stop signal (now, if it already came)."""
+        self._callbacks.append(callback)
+        if self.event.is_set():
+            callback()
+
+    def _on_signal(self, signum: int, frame: FrameType | None) -> None:
+        first = not self.event.is_set()
+        if first:
+            self.signum = signum
+            self.event.set()
+        log.info("%s: stopping", signal.Signals(signum).name)
+        if first:
+            for callback in list(self._callbacks):
+                callback()
+
+    def restore(self) -> None:
+        """Put the previous handlers back."""
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+        self._previous.clear()
+
+    def __enter__(self) -> Self:
+        return self.install()
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.restore()

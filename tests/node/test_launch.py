@@ -1,0 +1,161 @@
+"""The team launcher: key files, command lines, and children that end with their launcher."""
+
+from __future__ import annotations
+
+import os
+import signal
+import stat
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from mrgs.node.launch import (
+    LIFELINE_ENV,
+    RobotSpec,
+    StopSignals,
+    TeamLauncher,
+    robot_argv,
+    write_key,
+)
+
+LINUX = sys.platform.startswith("linux")
+
+#: A stand-in robot: arms the parent watch as ``mrgs robot`` does, then waits.
+_CHILD = textwrap.dedent("""
+    import os, signal, sys, time
+    from mrgs.node import launch
+    if sys.argv[1] == "lifeline":      # only the pipe: no parent-death signal
+        launch._set_parent_death_signal = lambda signum: False
+        launch.watch_parent()
+    elif sys.argv[1] == "pdeathsig":   # only the parent-death signal: no pipe watcher
+        os.environ.pop(launch.LIFELINE_ENV)
+        assert launch._set_parent_death_signal(signal.SIGTERM)
+    else:
+        launch.watch_parent()
+    print("ready", flush=True)
+    time.sleep(60)
+""")
+
+#: A launcher process that starts one stand-in robot and prints its pid.
+_LAUNCHER = textwrap.dedent("""
+    import sys, time
+    from pathlib import Path
+    from mrgs.node.launch import TeamLauncher
+    t = TeamLauncher(Path(sys.argv[1]))
+    p = t.start("r1", [sys.executable, "-c", sys.argv[2], sys.argv[3]])
+    print(p.pid, flush=True)
+    time.sleep(60)
+""")
+
+
+def _alive(pid: int) -> bool:
+    """True while ``pid`` runs (a zombie or a reused pid of another program is not it)."""
+    try:
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes()
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return bool(cmdline) and state != "Z"
+
+
+def _wait_gone(pid: int, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if not _alive(pid):
+            return True
+        time.sleep(0.1)
+    return not _alive(pid)
+
+
+def _wait_ready(log: Path, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while "ready" not in log.read_text(errors="replace"):
+        assert time.monotonic() < deadline, log.read_text(errors="replace")
+        time.sleep(0.1)
+
+
+def test_key_file_is_private_and_random(tmp_path: Path) -> None:
+    a = write_key(tmp_path / "k" / "team.key")
+    b = write_key(tmp_path / "other.key")
+    assert stat.S_IMODE(a.stat().st_mode) == 0o600
+    assert len(a.read_bytes()) == 64 and a.read_bytes() != b.read_bytes()
+
+
+def test_robot_argv() -> None:
+    argv = robot_argv("t", RobotSpec("r1", Path("out/r1"), Path("k"), "mapper", "a.bag",
+                                     listen=["tcp/127.0.0.1:1"], connect=["tcp/127.0.0.1:2"],
+                                     speed=4.0, extra=["--lease", "3"], verbose=True))
+    assert argv[:5] == [sys.executable, "-m", "mrgs", "-v", "robot"]
+    joined = " ".join(argv[5:])
+    for part in ("--robot-id r1", "--team t", "--team-key-file k", "--mode mapper",
+                 "--out out/r1", "--no-multicast", "--speed 4.0", "--listen tcp/127.0.0.1:1",
+                 "--connect tcp/127.0.0.1:2", "--source a.bag", "--lease 3"):
+        assert part in joined
+
+
+@pytest.mark.skipif(not LINUX, reason="the parent-death signal is Linux only")
+def test_spawn_from_a_short_lived_thread_outlives_that_thread(tmp_path: Path) -> None:
+    """The parent-death signal follows the forking thread: the launcher forks on its own."""
+    launcher = TeamLauncher(tmp_path)
+    started: list[subprocess.Popen[bytes]] = []
+
+    def spawn() -> None:   # asks for a robot, waits until it armed its watch, and ends
+        started.append(launcher.start("r1", [sys.executable, "-c", _CHILD, "both"]))
+        _wait_ready(tmp_path / "r1" / "robot.log")
+
+    thread = threading.Thread(target=spawn)
+    thread.start()
+    thread.join()
+    try:
+        time.sleep(1.0)   # the thread that asked is long gone
+        assert started[0].poll() is None, launcher.log_tail("r1")
+    finally:
+        launcher.stop(5)
+    assert started[0].returncode == -signal.SIGTERM
+
+
+@pytest.mark.parametrize("means", ["lifeline", "pdeathsig", "both"])
+def test_child_ends_when_its_launcher_is_killed(tmp_path: Path, means: str) -> None:
+    if means == "pdeathsig" and not LINUX:
+        pytest.skip("the parent-death signal is Linux only")
+    launcher = subprocess.Popen([sys.executable, "-c", _LAUNCHER, str(tmp_path), _CHILD, means],
+                                stdout=subprocess.PIPE)
+    try:
+        assert launcher.stdout is not None
+        child = int(launcher.stdout.readline())
+        _wait_ready(tmp_path / "r1" / "robot.log")
+        assert _alive(child)
+        launcher.kill()
+        launcher.wait(10)
+        assert _wait_gone(child, 5.0), f"{means}: the child outlived its launcher's kill -9"
+    finally:
+        launcher.kill()
+        launcher.wait(10)
+    if means == "lifeline":
+        assert "is gone: stopping" in (tmp_path / "r1" / "robot.log").read_text()
+
+
+def test_not_launched_means_no_watch(monkeypatch: pytest.MonkeyPatch) -> None:
+    from mrgs.node.launch import watch_parent
+
+    monkeypatch.delenv(LIFELINE_ENV, raising=False)
+    assert watch_parent() is False
+
+
+def test_stop_signals_run_callbacks_once_and_restore() -> None:
+    before = signal.getsignal(signal.SIGHUP)
+    calls: list[str] = []
+    with StopSignals() as signals:
+        signals.then(lambda: calls.append("a"))
+        os.kill(os.getpid(), signal.SIGHUP)
+        assert signals.event.wait(5)
+        os.kill(os.getpid(), signal.SIGTERM)   # a second signal: no second stop
+        signals.then(lambda: calls.append("late"))   # registered after: runs at once
+    assert calls == ["a", "late"]
+    assert signals.name == "SIGHUP"
+    assert signal.getsignal(signal.SIGHUP) is before
