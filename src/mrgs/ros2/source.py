@@ -27,9 +27,17 @@ from urllib.parse import parse_qsl
 
 from mrgs.errors import BagError, ConfigError, GeometryError
 from mrgs.geometry import Pose2
-from mrgs.io.rosmsg import GRID_MSGTYPE, TF_MSGTYPE, StampedTransform, cdr_to_grid, cdr_to_tf
+from mrgs.io.rosmsg import (
+    GRID_MSGTYPE,
+    TF_MSGTYPE,
+    StampedTransform,
+    cdr_to_grid,
+    cdr_to_tf,
+    clean_frame,
+)
 from mrgs.io.tf import TfBuffer
 from mrgs.node.sources import SourceMap
+from mrgs.ros2.frames import FrameChoice, choose_base_frame, topic_namespace
 from mrgs.ros2.keys import Distro, KeyStyle
 from mrgs.ros2.liveliness import MAP_QOS, TF_QOS, TF_STATIC_QOS
 from mrgs.ros2.node import Ros2Client, Ros2Context, Ros2Message, open_session
@@ -53,7 +61,9 @@ class Ros2MapSource(Ros2Client):
         style: ``rmw_zenoh`` or ``bridge`` (zenoh-bridge-ros2dds) keys.
         distro: ROS 2 distribution of the robot (Humble keys have no type hash).
         map_frame: Frame the pose is expressed in; default: the map's ``frame_id``.
-        base_frame: The robot frame (``base_link``, or ``robot1/base_link`` with prefixes).
+        base_frame: The robot frame; ``None`` (default): ``base_link`` if it is on /tf,
+            else the robot frame under the map's (:func:`~mrgs.ros2.frames.choose_base_frame`,
+            for example ``robot1/base_link``), logged when chosen.
         namespace: Namespace of mrgs' node (relative topics resolve against it).
         node_name: Name of mrgs' node in the ROS graph.
         bridge_prefix: Key prefix for the bridge style.
@@ -76,7 +86,7 @@ class Ros2MapSource(Ros2Client):
         distro: Distro | str = Distro.JAZZY,
         *,
         map_frame: str | None = None,
-        base_frame: str = "base_link",
+        base_frame: str | None = None,
         namespace: str = "/",
         node_name: str = "mrgs_source",
         bridge_prefix: str = "",
@@ -91,6 +101,8 @@ class Ros2MapSource(Ros2Client):
         self.topic = topic
         self.map_frame = map_frame
         self.base_frame = base_frame
+        self._chosen: str | None = None
+        self._warned = False
         self.tf_window = float(tf_window)
         self.pose_wait = float(pose_wait)
         self._has_tf = bool(tf_topic or tf_static)
@@ -157,9 +169,23 @@ class Ros2MapSource(Ros2Client):
             log.warning("ignoring /tf window: %s", exc)
         return buffer
 
+    def robot_frame(self, buffer: TfBuffer, frame: str) -> FrameChoice:
+        """The robot frame to look up in ``frame``: :attr:`base_frame`, or chosen."""
+        if self.base_frame is not None:
+            return FrameChoice(self.base_frame, "given", sorted(buffer.frames))
+        choice = choose_base_frame(((p, c) for p, c, _ in buffer.edges()), clean_frame(frame),
+                                   topic_namespace(self.topic))
+        if choice.frame is not None and choice.frame != self._chosen:
+            self._chosen = choice.frame
+            log.info("ROS 2 %s: robot pose from tf frame %s (%s)", self.topic, choice.frame,
+                     choice.reason)
+        return choice
+
     def pose_at(self, frame: str, stamp: float) -> Pose2 | None:
-        """``frame -> base_frame`` at ``stamp`` from the received tf, or ``None``."""
-        return self.tf_buffer().lookup(frame, self.base_frame, stamp)
+        """``frame -> robot frame`` at ``stamp`` from the received tf, or ``None``."""
+        buffer = self.tf_buffer()
+        base = self.robot_frame(buffer, frame).frame
+        return None if base is None else buffer.lookup(frame, base, stamp)
 
     def wait_pose(self, frame: str, stamp: float, timeout: float) -> Pose2 | None:
         """Like :meth:`pose_at`, but wait up to ``timeout`` for the transforms to arrive."""
@@ -187,6 +213,14 @@ class Ros2MapSource(Ros2Client):
             stamp = msg.attachment.source_timestamp * 1e-9
         frame = self.map_frame or grid.frame_id
         pose = self.wait_pose(frame, stamp, self.pose_wait) if self._has_tf else None
+        if pose is None and self._has_tf and not self._warned:
+            self._warned = True
+            choice = self.robot_frame(self.tf_buffer(), frame)
+            why = choice.reason if choice.frame is None else \
+                f"no transform {frame} -> {choice.frame} at the map's stamp"
+            log.warning("ROS 2 %s: no robot pose (%s); tf frames seen: %s; name the robot "
+                        "frame with ?base_frame=NAME", self.topic, why,
+                        ", ".join(choice.seen) or "none")
         return SourceMap(stamp, grid, pose)
 
     def get(self, timeout: float | None = None) -> SourceMap | None:
@@ -256,7 +290,7 @@ def open_ros2_source(
     domain_id: int = 0,
     style: KeyStyle | str = KeyStyle.RMW_ZENOH,
     distro: Distro | str = Distro.JAZZY,
-    base_frame: str = "base_link",
+    base_frame: str | None = None,
 ) -> Ros2MapSource:
     """Open ``mrgs robot --source ros2:/robot1/map --tf ros2:/tf``.
 
@@ -275,7 +309,8 @@ def open_ros2_source(
         domain_id: ``ROS_DOMAIN_ID``.
         style: ``rmw_zenoh`` or ``bridge``.
         distro: ROS 2 distribution (``humble``, ``jazzy``, ``kilted``, ``rolling``).
-        base_frame: The robot frame whose pose is looked up.
+        base_frame: The robot frame whose pose is looked up (default: chosen, see
+            :class:`Ros2MapSource`).
 
     Raises:
         ConfigError: A malformed spec or option.
