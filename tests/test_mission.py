@@ -99,9 +99,12 @@ def test_stopped_mission_leaves_no_robot_running(tmp_path: Path, signum: int) ->
         assert mission.poll() is None, mission.communicate()[1].decode(errors="replace")
         assert len(_robots_of(out)) == 3
         mission.send_signal(signum)
+        t0 = time.monotonic()
         # The spec: no robot of the mission is alive 5 s after the signal.
         gone = _poll(lambda: not _robots_of(out), 5.0)
         assert gone, f"robots still running 5 s after {signal.Signals(signum).name}"
+        print(f"{signal.Signals(signum).name}: no robot left after "
+              f"{time.monotonic() - t0:.2f} s (machine under load)")
         mission.wait(60)
     finally:
         for pid in _robots_of(out):

@@ -159,3 +159,18 @@ def test_stop_signals_run_callbacks_once_and_restore() -> None:
     assert calls == ["a", "late"]
     assert signals.name == "SIGHUP"
     assert signal.getsignal(signal.SIGHUP) is before
+
+
+def test_stop_signals_act_while_the_main_thread_is_busy_in_c() -> None:
+    """A stop must not wait for the main thread to leave a long C call."""
+    import hashlib
+
+    acted: list[tuple[float, bool]] = []
+    with StopSignals() as signals:
+        signals.then(lambda: acted.append(
+            (time.monotonic(), threading.current_thread() is threading.main_thread())))
+        threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGTERM)).start()
+        hashlib.pbkdf2_hmac("sha256", b"busy", b"salt", 3_000_000)   # C, the GIL released
+        busy_until = time.monotonic()
+        assert signals.event.wait(10)
+    assert acted and acted[0][0] < busy_until and acted[0][1] is False

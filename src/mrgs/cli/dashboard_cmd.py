@@ -58,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--status {d}: no such file or folder")
     state = DashboardState(team=args.team or "")
     stoppers: list[Any] = []
+    signals = StopSignals().install()   # SIGTERM, SIGINT, SIGHUP: close and exit 0
     try:
         if args.status:
             folder = StatusFolderSource(args.status, state, lost_after=args.lost_after)
@@ -75,9 +76,9 @@ def run(args: argparse.Namespace) -> int:
         server = serve(state, args.host, args.port)
         stoppers.append(server)
         print(f"mrgs dashboard: {server.url}", flush=True)
-        with StopSignals() as signals:   # SIGTERM, SIGINT, SIGHUP: close and exit 0
-            signals.event.wait()
+        signals.event.wait()
     finally:
         for s in reversed(stoppers):
             (s.stop if hasattr(s, "stop") else s.close)()
+        signals.restore()
     return 0

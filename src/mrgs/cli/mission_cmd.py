@@ -77,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
                        sources=[StatusFolderSource([cfg.out], state).start()])
         console.print(f"dashboard: {server.url}")
     signals = StopSignals().install()   # SIGTERM, SIGINT, SIGHUP: stop the robots, report
+    signals.then(mission.launcher.terminate)   # at once, even while this thread is busy
     converged, reason = False, "not started"
     replay_end: float | None = None
     try:

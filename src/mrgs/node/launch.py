@@ -30,6 +30,7 @@ import logging
 import os
 import secrets
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -221,11 +222,16 @@ class TeamLauncher:
         except OSError:
             return "(no log)"
 
+    def terminate(self) -> None:
+        """SIGTERM every running robot; do not wait (safe from any thread)."""
+        for p in list(self.procs.values()):
+            if p.poll() is None:
+                with contextlib.suppress(OSError):
+                    p.send_signal(signal.SIGTERM)
+
     def stop(self, timeout: float = 10.0) -> None:
         """SIGTERM every robot, wait up to ``timeout`` s for all, then SIGKILL the rest."""
-        for p in self.procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
+        self.terminate()
         deadline = time.monotonic() + timeout
         for robot, p in self.procs.items():
             try:
@@ -309,6 +315,13 @@ class StopSignals:
     :meth:`install` on the main thread (elsewhere it does nothing, as Python allows
     handlers only there); :meth:`then` runs a callback on the first signal, at once if
     one already came. :attr:`signum` is the signal that came, if any.
+
+    Python runs signal handlers on the main thread between bytecodes, so a main thread
+    busy in one long C call (an alignment, a PNG) would hold a stop back. The C-level
+    handler also writes the signal number to a wake-up socket
+    (:func:`signal.set_wakeup_fd`), and a watcher thread acts on it at once; callbacks
+    therefore run on that thread and must be thread-safe (setting an event, sending a
+    signal).
     """
 
     def __init__(self) -> None:
@@ -316,6 +329,9 @@ class StopSignals:
         self.signum: int | None = None
         self._callbacks: list[Callable[[], None]] = []
         self._previous: dict[int, Any] = {}
+        self._lock = threading.RLock()
+        self._wakeup: socket.socket | None = None
+        self._previous_fd = -1
 
     @property
     def name(self) -> str | None:
@@ -324,29 +340,53 @@ class StopSignals:
 
     def install(self) -> Self:
         """Handle the stop signals (until :meth:`restore`)."""
-        if threading.current_thread() is threading.main_thread():
-            for s in STOP_SIGNALS:
-                self._previous[s] = signal.signal(s, self._on_signal)
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        for s in STOP_SIGNALS:
+            self._previous[s] = signal.signal(s, self._on_signal)
+        reader, self._wakeup = socket.socketpair()
+        self._wakeup.setblocking(False)
+        self._previous_fd = signal.set_wakeup_fd(self._wakeup.fileno(),
+                                                 warn_on_full_buffer=False)
+        threading.Thread(target=self._watch, args=(reader,), name="mrgs-signals",
+                         daemon=True).start()
         return self
 
     def then(self, callback: Callable[[], None]) -> None:
         """Call ``callback`` on the first stop signal (now, if it already came)."""
-        self._callbacks.append(callback)
-        if self.event.is_set():
+        with self._lock:
+            self._callbacks.append(callback)
+            came = self.event.is_set()
+        if came:
             callback()
 
+    def _watch(self, reader: socket.socket) -> None:
+        with reader:
+            while data := reader.recv(64):
+                for signum in data:
+                    if signum in STOP_SIGNALS:
+                        self._stop(signum)
+
     def _on_signal(self, signum: int, frame: FrameType | None) -> None:
-        first = not self.event.is_set()
-        if first:
+        self._stop(signum)
+
+    def _stop(self, signum: int) -> None:
+        with self._lock:
+            if self.event.is_set():
+                return
             self.signum = signum
             self.event.set()
+            callbacks = list(self._callbacks)
         log.info("%s: stopping", signal.Signals(signum).name)
-        if first:
-            for callback in list(self._callbacks):
-                callback()
+        for callback in callbacks:
+            callback()
 
     def restore(self) -> None:
         """Put the previous handlers back."""
+        if self._wakeup is not None:
+            signal.set_wakeup_fd(self._previous_fd)
+            self._wakeup.close()   # the watcher reads end-of-file and ends
+            self._wakeup = None
         for s, handler in self._previous.items():
             signal.signal(s, handler)
         self._previous.clear()

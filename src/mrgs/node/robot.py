@@ -224,8 +224,8 @@ class RobotNode:
                 replayer.join(5)
             self._flush_dam()
             if self.worker is not None:
-                self.worker.wait_idle(self.stop_grace)
-                self.worker.stop(self.stop_grace)
+                idle = self.worker.wait_idle(self.stop_grace)
+                self.worker.stop(self.stop_grace if idle else 0.0)   # a daemon thread
             self._write_outputs(force=True)
             self._report(final=True)
             for h in reversed(self._handles):
