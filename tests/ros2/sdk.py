@@ -95,6 +95,8 @@ def offline_sdk(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
 
     Its one session (a process-wide singleton) is closed afterwards.
     """
+    # GitPython, which the SDK imports, must not need a git binary: nothing is cloned.
+    monkeypatch.setenv("GIT_PYTHON_REFRESH", "quiet")
     import zenoh_ros2_sdk as sdk
     from zenoh_ros2_sdk import _cache, message_registry
     from zenoh_ros2_sdk.session import ZenohSession
