@@ -35,6 +35,14 @@ _CHILD = textwrap.dedent("""
     elif sys.argv[1] == "pdeathsig":   # only the parent-death signal: no pipe watcher
         os.environ.pop(launch.LIFELINE_ENV)
         assert launch._set_parent_death_signal(signal.SIGTERM)
+    elif sys.argv[1] == "stop-signals":   # as mrgs robot, but without the pipe watcher
+        signals = launch.StopSignals().install()
+        signals.then(lambda: os._exit(0))
+        class NoThread:
+            def __init__(self, *args, **kwargs): pass
+            def start(self): pass
+        launch.threading.Thread = NoThread
+        launch.watch_parent(signals)
     else:
         launch.watch_parent()
     print("ready", flush=True)
@@ -119,9 +127,9 @@ def test_spawn_from_a_short_lived_thread_outlives_that_thread(tmp_path: Path) ->
     assert started[0].returncode == -signal.SIGTERM
 
 
-@pytest.mark.parametrize("means", ["lifeline", "pdeathsig", "both"])
+@pytest.mark.parametrize("means", ["lifeline", "pdeathsig", "both", "stop-signals"])
 def test_child_ends_when_its_launcher_is_killed(tmp_path: Path, means: str) -> None:
-    if means == "pdeathsig" and not LINUX:
+    if means in ("pdeathsig", "stop-signals") and not LINUX:
         pytest.skip("the parent-death signal is Linux only")
     launcher = subprocess.Popen([sys.executable, "-c", _LAUNCHER, str(tmp_path), _CHILD, means],
                                 stdout=subprocess.PIPE)
@@ -136,7 +144,7 @@ def test_child_ends_when_its_launcher_is_killed(tmp_path: Path, means: str) -> N
     finally:
         launcher.kill()
         launcher.wait(10)
-    if means == "lifeline":
+    if means in ("lifeline", "stop-signals"):   # the robot says why it stopped
         assert "is gone: stopping" in (tmp_path / "r1" / "robot.log").read_text()
 
 

@@ -135,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     from mrgs.transport import ZenohOptions, ZenohTransport
 
     signals = StopSignals().install()   # from the start: a stop during set-up is kept
-    watch_parent()                       # launched by a team launcher: end with it
+    watch_parent(signals)                # launched by a team launcher: end with it
     robot_id = check_robot_id(args.robot_id or default_robot_id())
     key = read_team_key(args.team_key_file)
     if args.mode != "central" and not args.source:

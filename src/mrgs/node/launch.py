@@ -13,11 +13,11 @@ A robot also ends on its own when its launcher process dies, however it dies (ev
   launcher holds. The kernel closes it when the launcher process ends; the robot's
   watcher thread reads end-of-file and stops the robot as SIGTERM would. This holds
   through ``ip netns exec`` and on any POSIX system.
-* the Linux **parent-death signal** (``prctl(PR_SET_PDEATHSIG, SIGTERM)``), which the
-  robot sets on itself at start. The kernel sends it when the *thread* that forked
-  the robot ends, not the process, so every robot is forked by one launcher thread
-  that lives as long as the process (:class:`_Spawner`), never by the caller's thread,
-  which may be short-lived.
+* the Linux **parent-death signal** (``prctl(PR_SET_PDEATHSIG, ...)``), which the robot
+  sets on itself at start: :data:`PARENT_DEATH_SIGNAL`, which it handles as a stop that
+  says why. The kernel sends it when the *thread* that forked the robot ends, not the
+  process, so every robot is forked by one launcher thread that lives as long as the
+  process (:class:`_Spawner`), never by the caller's thread, which may be short-lived.
 
 Robot side: :func:`watch_parent` arms both; :class:`StopSignals` turns SIGTERM, SIGINT
 and SIGHUP into one stop request (``mrgs robot``, ``mrgs dashboard``, ``mrgs mission``).
@@ -48,6 +48,7 @@ from mrgs.status import RobotStatus
 
 __all__ = [
     "LIFELINE_ENV",
+    "PARENT_DEATH_SIGNAL",
     "STOP_SIGNALS",
     "RobotSpec",
     "Runner",
@@ -63,6 +64,8 @@ log = logging.getLogger(__name__)
 #: Environment variable naming the launcher's pid; set, the robot's stdin is its lifeline.
 LIFELINE_ENV = "MRGS_LIFELINE"
 STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT, signal.SIGHUP)
+#: The parent-death signal of a robot whose stop signals are handled (a stop, with reason).
+PARENT_DEATH_SIGNAL = signal.SIGUSR2
 _PR_SET_PDEATHSIG = 1
 
 #: Starts a process: ``runner(argv, **popen_kwargs)`` (default :class:`subprocess.Popen`).
@@ -280,21 +283,25 @@ def _set_parent_death_signal(signum: int) -> bool:
         return False
 
 
-def watch_parent(stop: Callable[[], None] | None = None) -> bool:
+def watch_parent(signals: StopSignals | None = None) -> bool:
     """Stop this process when the launcher that started it ends; False if not launched.
 
-    Reads (and removes) :data:`LIFELINE_ENV`. Then: the parent-death signal is SIGTERM
-    (Linux), and a daemon thread waits for end-of-file on stdin, the lifeline. On the
-    launcher's end ``stop`` is called (default: SIGTERM to this process, so the same
-    graceful path runs as for ``kill``).
+    Reads (and removes) :data:`LIFELINE_ENV`. Then: the parent-death signal is armed
+    (Linux; :data:`PARENT_DEATH_SIGNAL` handled by ``signals``, else SIGTERM), and a daemon
+    thread waits for end-of-file on stdin, the lifeline. When the
+    launcher ends, ``signals`` gets a stop request that names the reason (without
+    ``signals``: SIGTERM to this process, so the same graceful path runs as for ``kill``).
     """
     text = os.environ.pop(LIFELINE_ENV, "")
     if not text.isdigit():
         return False
     parent = int(text)
-    on_death = stop or (lambda: os.kill(os.getpid(), signal.SIGTERM))
-    if os.getppid() == parent:
-        _set_parent_death_signal(signal.SIGTERM)
+    reason = f"launcher (pid {parent}) is gone"
+    # With ``signals``, a signal of its own, so that the stop can say why it happened.
+    death = PARENT_DEATH_SIGNAL if signals is not None and signals.also_on(
+        PARENT_DEATH_SIGNAL, reason) else signal.SIGTERM
+    if os.getppid() == parent:   # else the launcher is already gone: the pipe tells
+        _set_parent_death_signal(death)
 
     def lifeline() -> None:
         try:
@@ -302,8 +309,11 @@ def watch_parent(stop: Callable[[], None] | None = None) -> bool:
                 pass
         except OSError:
             pass
-        log.warning("launcher (pid %d) is gone: stopping", parent)
-        on_death()
+        if signals is not None:
+            signals.request(reason)
+        else:
+            log.warning("%s: stopping", reason)
+            os.kill(os.getpid(), signal.SIGTERM)
 
     threading.Thread(target=lifeline, name="mrgs-lifeline", daemon=True).start()
     return True
@@ -332,6 +342,7 @@ class StopSignals:
         self._lock = threading.RLock()
         self._wakeup: socket.socket | None = None
         self._previous_fd = -1
+        self._reasons: dict[int, str] = {}
 
     @property
     def name(self) -> str | None:
@@ -352,6 +363,14 @@ class StopSignals:
                          daemon=True).start()
         return self
 
+    def also_on(self, signum: int, reason: str) -> bool:
+        """Stop on ``signum`` too, logging ``reason``; False off the main thread."""
+        if threading.current_thread() is not threading.main_thread():
+            return False
+        self._reasons[signum] = reason
+        self._previous[signum] = signal.signal(signum, self._on_signal)
+        return True
+
     def then(self, callback: Callable[[], None]) -> None:
         """Call ``callback`` on the first stop signal (now, if it already came)."""
         with self._lock:
@@ -364,20 +383,28 @@ class StopSignals:
         with reader:
             while data := reader.recv(64):
                 for signum in data:
-                    if signum in STOP_SIGNALS:
+                    if signum in STOP_SIGNALS or signum in self._reasons:
                         self._stop(signum)
 
     def _on_signal(self, signum: int, frame: FrameType | None) -> None:
         self._stop(signum)
 
-    def _stop(self, signum: int) -> None:
+    def request(self, reason: str) -> None:
+        """A stop that is not a signal (the launcher's lifeline); ``reason`` is logged."""
+        self._stop(None, reason)
+
+    def _stop(self, signum: int | None, reason: str | None = None) -> None:
         with self._lock:
             if self.event.is_set():
                 return
             self.signum = signum
             self.event.set()
             callbacks = list(self._callbacks)
-        log.info("%s: stopping", signal.Signals(signum).name)
+        reason = reason or (None if signum is None else self._reasons.get(signum))
+        if reason is not None:
+            log.warning("%s: stopping", reason)
+        else:
+            log.info("%s: stopping", self.name)
         for callback in callbacks:
             callback()
 
