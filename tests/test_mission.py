@@ -87,7 +87,8 @@ def _poll(pred: Callable[[], bool], timeout: float) -> bool:
 
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs /proc")
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGKILL])
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGKILL],
+                         ids=lambda s: signal.Signals(s).name)
 def test_stopped_mission_leaves_no_robot_running(tmp_path: Path, signum: int) -> None:
     out = tmp_path / "m"
     mission = subprocess.Popen(

@@ -75,7 +75,7 @@ class _Tokens:
         self.transport.close()
 
 
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP], ids=["TERM", "HUP"])
 def test_robot_stops_cleanly_on_a_signal(tmp_path: Path, signum: int) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     key = tmp_path / "team.key"
@@ -113,7 +113,8 @@ def test_robot_stops_cleanly_on_a_signal(tmp_path: Path, signum: int) -> None:
     print(f"robot stopped {took:.2f} s after {signal.Signals(signum).name} (machine under load)")
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGHUP, signal.SIGTERM])
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGHUP, signal.SIGTERM],
+                         ids=["INT", "HUP", "TERM"])
 def test_dashboard_stops_cleanly_on_a_signal(tmp_path: Path, signum: int) -> None:
     proc = subprocess.Popen(
         [sys.executable, "-m", "mrgs", "dashboard", "--status", str(tmp_path), "--team", "t",

@@ -134,8 +134,6 @@ def run(args: argparse.Namespace) -> int:
     from mrgs.node.sources import load_source, parse_source
     from mrgs.transport import ZenohOptions, ZenohTransport
 
-    signals = StopSignals().install()   # from the start: a stop during set-up is kept
-    watch_parent(signals)                # launched by a team launcher: end with it
     robot_id = check_robot_id(args.robot_id or default_robot_id())
     key = read_team_key(args.team_key_file)
     if args.mode != "central" and not args.source:
@@ -163,6 +161,8 @@ def run(args: argparse.Namespace) -> int:
                            multicast_scouting=not args.no_multicast,
                            lease_ms=int(args.lease * 1000),
                            extra=_zenoh_extra(args.zenoh_config))
+    signals = StopSignals().install()   # before the session: a stop during set-up is kept
+    watch_parent(signals)                # launched by a team launcher: end with it
     try:
         with ZenohTransport(options) as transport:
             from mrgs.codec.warm import warm_codecs
