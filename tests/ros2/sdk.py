@@ -109,6 +109,8 @@ def offline_sdk(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         raise AssertionError(f"zenoh-ros2-sdk tried to fetch message definitions: {args}")
 
     monkeypatch.setenv("ZENOH_ROS2_SDK_CACHE", str(tmp_path / "sdk_cache"))
+    for name in ("ROS_DOMAIN_ID", "ZENOH_CONFIG_OVERRIDE", "ZENOH_SESSION_CONFIG_URI"):
+        monkeypatch.delenv(name, raising=False)   # domain 0 and the SDK's own config
     monkeypatch.setattr(_cache, "clone_to_cache", no_network)
     monkeypatch.setattr(message_registry, "clone_to_cache", no_network)
     monkeypatch.setattr(message_registry, "_registry",
