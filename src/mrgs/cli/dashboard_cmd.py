@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import signal
-import threading
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +45,7 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``mrgs dashboard`` until interrupted."""
     from mrgs.dashboard import DashboardState, StatusFolderSource, TransportSource, serve
+    from mrgs.node.launch import StopSignals
 
     if not args.team and not args.status:
         raise ConfigError("mrgs dashboard needs --team (observe over Zenoh) or --status DIR")
@@ -59,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--status {d}: no such file or folder")
     state = DashboardState(team=args.team or "")
     stoppers: list[Any] = []
+    signals = StopSignals().install()   # SIGTERM, SIGINT, SIGHUP: close and exit 0
     try:
         if args.status:
             folder = StatusFolderSource(args.status, state, lost_after=args.lost_after)
@@ -76,14 +76,9 @@ def run(args: argparse.Namespace) -> int:
         server = serve(state, args.host, args.port)
         stoppers.append(server)
         print(f"mrgs dashboard: {server.url}", flush=True)
-        done = threading.Event()
-        previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
-        try:
-            while not done.wait(1.0):
-                pass
-        finally:
-            signal.signal(signal.SIGTERM, previous)
+        signals.event.wait()
     finally:
         for s in reversed(stoppers):
             (s.stop if hasattr(s, "stop") else s.close)()
+        signals.restore()
     return 0
