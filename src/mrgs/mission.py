@@ -83,6 +83,8 @@ class MissionConfig:
     dashboard: bool = False
     port: int = 0
     method: str = "auto"
+    #: Extra ``mrgs robot`` flags for every robot (the mission's dam and stream options).
+    robot_args: tuple[str, ...] = ()
 
 
 @dataclass
@@ -193,7 +195,7 @@ def robot_argv(plan: RobotPlan, cfg: MissionConfig, team: str, key_file: Path, p
         argv += ["--source", plan.source]
     if plan.run is not None:
         argv += ["--run", f"{plan.run[0]}/{plan.run[1]}"]
-    return argv
+    return argv + list(cfg.robot_args)
 
 
 def read_statuses(out: Path, plans: Sequence[RobotPlan]) -> dict[str, RobotStatus]:

@@ -122,19 +122,21 @@ def test_name_option_and_default_names(short_log: Path, tmp_path: Path) -> None:
     assert _default_name(Path(".log")) == ".log"
 
 
-@pytest.mark.parametrize(("args", "message"), [
-    (["map", "missing.log", "--out", "OUT"], "no such log file"),
-    (["map", "--demo", "intel", "--out", "OUT", "--every", "-1"], "--every"),
-    (["map", "--demo", "intel", "--out", "OUT", "--resolution", "0"], "resolution"),
-])
-def test_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                             args: list[str], message: str) -> None:
-    args = [a.replace("OUT", str(tmp_path / "o")).replace("missing.log",
-                                                             str(tmp_path / "missing.log"))
-            for a in args]
-    assert main(args) == 1
+def test_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["map", str(tmp_path / "missing.log"), "--out", str(tmp_path / "o")]) == 1
     err = capsys.readouterr().err
-    assert err.startswith("mrgs map: error:") and message in err
+    assert err.startswith("mrgs map: error:") and "no such log file" in err
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--every", "-1"], "argument --every: must be an integer >= 0"),
+    (["--resolution", "0"], "argument --resolution: must be a number > 0"),
+])
+def test_bad_numbers_are_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                      args: list[str], message: str) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["map", "--demo", "intel", "--out", str(tmp_path / "o"), *args])
+    assert info.value.code == 2 and message in capsys.readouterr().err
 
 
 def test_log_without_scans(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

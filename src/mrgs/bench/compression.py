@@ -286,6 +286,10 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of ``mrgs bench compression``."""
     from rich.console import Console
 
+    from mrgs.cli.args import output_file
+
+    output_file(args.json, "--json")
+    output_file(args.plot, "--plot")
     data = Path(args.data) if args.data else default_data_dir()
     if not data.is_dir():
         raise ConfigError(f"--data {data}: no such folder (it must hold intel/aces/csail.pgm)")

@@ -248,6 +248,9 @@ def _table(rows: list[dict[str, Any]], title: str) -> Table:
 
 
 def _main(args: argparse.Namespace) -> int:
+    from mrgs.cli.args import output_file
+
+    output_file(args.json, "--json")
     console = Console(width=None if sys.stdout.isatty() else 150)
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     sources = [s.strip() for s in args.sources.split(",") if s.strip()]

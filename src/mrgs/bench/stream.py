@@ -342,6 +342,10 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of ``mrgs bench stream``."""
     from rich.console import Console
 
+    from mrgs.cli.args import output_file
+
+    output_file(args.json, "--json")
+
     bags = [Path(b) for b in args.bags] if args.bags else default_bags()
     cfg = StreamConfig(tile=args.tile, codecs=tuple(args.codec or ()),
                        keyframe_codecs=tuple(args.keyframe_codec or ()),

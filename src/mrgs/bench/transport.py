@@ -193,6 +193,9 @@ def _print_table(rows: list[BenchRow], rate: str) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from mrgs.cli.args import output_file
+
+    output_file(args.json, "--json")
     try:
         sizes = tuple(int(s) for s in args.sizes.split(","))
     except ValueError:

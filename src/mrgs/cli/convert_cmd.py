@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from mrgs.cli.args import output_dir
+
 __all__ = ["register", "run"]
 
 
@@ -49,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     console = Console()
     if not console.is_terminal:
         console = Console(width=200)
-    args.out.mkdir(parents=True, exist_ok=True)
+    output_dir(args.out, "--out")
     stem = args.bag.stem if args.bag.is_file() else args.bag.name
     table = Table(title=f"{args.bag.name}: {args.topic}")
     for name in ("index", "stamp (s)", "size (cells)", "resolution (m)", "origin (x, y, yaw)",

@@ -8,6 +8,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from mrgs.cli.args import number, port
 from mrgs.errors import ConfigError
 
 __all__ = ["register", "run"]
@@ -37,9 +38,9 @@ def register(sub: Any) -> None:
     p.add_argument("--status", nargs="+", type=Path, default=[], metavar="DIR",
                    help="poll status.json in these robot (or mission) output folders")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1)")
-    p.add_argument("--port", type=int, default=8765,
+    p.add_argument("--port", type=port, default=8765,
                    help="TCP port (default: 8765; 0 picks a free one)")
-    p.add_argument("--lost-after", type=float, default=5.0,
+    p.add_argument("--lost-after", type=number(float, 0, above=True), default=5.0,
                    help="with --status: seconds without a new status before a robot is lost")
     p.set_defaults(func=run)
 
@@ -52,8 +53,6 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("mrgs dashboard needs --team (observe over Zenoh) or --status DIR")
     if (args.team_key_file is not None or args.catch_up or args.connect) and not args.team:
         raise ConfigError("--team-key-file, --catch-up and --connect need --team")
-    if not 0 <= args.port <= 65535:
-        raise ConfigError(f"--port must be within 0..65535, got {args.port}")
     for d in args.status:
         if not d.exists():
             raise ConfigError(f"--status {d}: no such file or folder")

@@ -11,6 +11,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from mrgs.cli.args import output_file
 from mrgs.errors import ConfigError, FusionError, GeometryError
 from mrgs.fusion import METHODS, align, merge
 from mrgs.geometry import Pose2
@@ -40,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
     """Align (unless ``--transform``), merge and save."""
     from mrgs.io.mapfile import load_map, save_map
 
+    output_file(args.output, "-o")
     a, b = load_map(args.map_a), load_map(args.map_b)
     if args.transform is not None:
         transform = parse_transform(args.transform)

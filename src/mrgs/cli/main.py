@@ -2,7 +2,9 @@
 
 Each command module defines ``register(subparsers)``, which adds its parser and
 sets ``func`` (a callable taking the parsed namespace and returning an exit code).
-Known errors (:class:`~mrgs.errors.MrgsError`) become one clear line and exit 1.
+Known errors (:class:`~mrgs.errors.MrgsError`) and operating-system errors on files
+(:class:`OSError`, naming the file) become one clear line and exit 1; usage errors are
+argparse's (exit 2).
 """
 
 from __future__ import annotations
@@ -61,7 +63,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code = int(args.func(args))
     except MrgsError as exc:
-        print(f"mrgs {args.command}: error: {exc}", file=sys.stderr)
+        print(f"mrgs {args.command}: error: {_one_line(str(exc))}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        from mrgs.cli.args import describe_os_error
+
+        print(f"mrgs {args.command}: error: {_one_line(describe_os_error(exc))}",
+              file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"mrgs {args.command}: interrupted", file=sys.stderr)
@@ -69,3 +77,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
+def _one_line(text: str) -> str:
+    """``text`` with its line breaks folded, so an error is always one line."""
+    return " ".join(text.split())

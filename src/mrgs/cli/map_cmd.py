@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from mrgs.cli.args import number, output_dir, output_file
 from mrgs.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -63,8 +64,9 @@ def register(sub: Any) -> None:
                         "(sharpest; default) or all scans")
     p.add_argument("--out", type=Path, required=True, help="output folder (created)")
     p.add_argument("--name", help="base name of the map files (default: from the log name)")
-    p.add_argument("--resolution", type=float, default=0.05, help="metres per cell (0.05)")
-    p.add_argument("--every", type=int, default=0, metavar="K",
+    p.add_argument("--resolution", type=number(float, 0, above=True), default=0.05,
+                   help="metres per cell (0.05)")
+    p.add_argument("--every", type=number(int, 0), default=0, metavar="K",
                    help="also write the map after every K scans, as a SLAM node would")
     p.add_argument("--png", type=Path, help="also render the final map to this PNG")
     p.add_argument("--max-range", type=float, default=None,
@@ -87,8 +89,6 @@ def run(args: argparse.Namespace) -> int:
     from mrgs.io.mapfile import save_map
     from mrgs.mapping.logodds import Mapper, MapperConfig
 
-    if args.every < 0:
-        raise ConfigError(f"--every must be >= 0, got {args.every}")
     if args.demo:
         log_path, rel_path = (bundled(f) for f in DEMOS[args.demo])
         if args.relations is not None:
@@ -98,6 +98,8 @@ def run(args: argparse.Namespace) -> int:
     name = args.name or (args.demo if args.demo else _default_name(log_path))
     config = MapperConfig(resolution=args.resolution, no_return_range=args.no_return_range,
                           max_usable_range=args.max_usable_range)
+    out_dir = output_dir(Path(args.out), "--out")
+    output_file(args.png, "--png")
     console = Console(stderr=True)
     t_read = time.perf_counter()
     scans = read_scans(log_path, max_range=args.max_range)
@@ -107,11 +109,6 @@ def run(args: argparse.Namespace) -> int:
           f"{time.perf_counter() - t_read:.1f} s")
     if rel_path is not None:
         scans = _correct(scans, Path(rel_path), args.scans)
-    out_dir = Path(args.out)
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"--out {out_dir}: cannot create folder: {exc.strerror}") from None
     mapper = Mapper(config)
     step = args.every if args.every else config.batch_size  # same batches as build_map
     written: list[Path] = []
@@ -132,7 +129,6 @@ def run(args: argparse.Namespace) -> int:
     if args.png:
         from mrgs.io.render import save_png
 
-        args.png.parent.mkdir(parents=True, exist_ok=True)
         save_png(grid, args.png)
     rate = len(scans) / elapsed if elapsed > 0 else float("inf")
     print(f"{name}: {len(scans)} scans -> {grid.width}x{grid.height} cells at "

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from mrgs.cli.args import output_dir, output_file
 from mrgs.errors import ConfigError
 
 __all__ = ["register", "run"]
@@ -49,11 +50,12 @@ def run(args: argparse.Namespace) -> int:
     reference = args.reference or names[0]
     if reference not in names:
         raise ConfigError(f"--reference {reference!r} is not one of the inputs: {names}")
+    output_dir(args.out, "--out")
+    output_file(args.json, "--json")
     tree = MergeTree(lambda a, b: align(a, b, method=args.method))
     maps = {name: load_map(path) for name, path in zip(names, args.maps, strict=True)}
     fusions = tree.update_many(maps)
     result = tree.complete(reference)
-    args.out.mkdir(parents=True, exist_ok=True)
     yaml_path = save_map(result.grid, args.out / f"{args.name}.yaml")
     save_png(result.grid, args.out / f"{args.name}.png")
     doc: dict[str, Any] = {
@@ -75,7 +77,6 @@ def run(args: argparse.Namespace) -> int:
         ],
     }
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(doc, indent=2))
     print(f"complete map: {yaml_path} ({result.grid.width}x{result.grid.height} cells), "
           f"reference {reference}, {fusions} fusions")

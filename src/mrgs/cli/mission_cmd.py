@@ -8,6 +8,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from mrgs.cli.args import number, output_dir, output_file, port
+from mrgs.cli.config import enable_config
+from mrgs.cli.node_options import add_dam_stream_options, robot_passthrough
+
 __all__ = ["register", "run"]
 
 
@@ -25,26 +29,29 @@ def register(sub: Any) -> None:
                    help="isr_small, arena, isr_small-{gmapping,hector,karto}, "
                         "arena-{gmapping,hector,karto}, a folder of bags, or a CARMEN log "
                         "(split into --robots runs)")
-    p.add_argument("--robots", type=int, help="number of map-producing robots")
+    p.add_argument("--robots", type=number(int, 1),
+                   help="number of map-producing robots (default: the dataset's, 3 for a log)")
     p.add_argument("--mode", choices=("distributed", "central", "mixed"),
                    default="distributed")
-    p.add_argument("--speed", type=float, default=4.0,
+    p.add_argument("--speed", type=number(float, 0), default=4.0,
                    help="replay speed factor (default: 4)")
     p.add_argument("--out", type=Path, default=Path("mission"), help="output folder")
     p.add_argument("--json", type=Path, help="write the report as JSON")
-    p.add_argument("--timeout", type=float, default=None,
+    p.add_argument("--timeout", type=number(float, 0, above=True), default=None,
                    help="seconds to wait for convergence after the replay (default: 40 per "
                         "robot, at least 120: every robot's final full re-alignment shares "
                         "this machine's cores)")
-    p.add_argument("--every", type=int, default=25, help="CARMEN logs: a map every K scans")
+    p.add_argument("--every", type=number(int, 1), default=25,
+                   help="CARMEN logs: a map every K scans")
     p.add_argument("--method", default="auto", help="alignment method")
     p.add_argument("--dashboard", action="store_true",
                    help="serve the live dashboard while the mission runs")
-    p.add_argument("--port", type=int, default=8765,
+    p.add_argument("--port", type=port, default=8765,
                    help="dashboard port on 127.0.0.1 (default: 8765; 0 = any free port)")
-    p.add_argument("--linger", type=float, default=0.0,
+    p.add_argument("--linger", type=number(float, 0), default=0.0,
                    help="keep serving the dashboard this many seconds after the mission")
-    p.set_defaults(func=run)
+    add_dam_stream_options(p)
+    enable_config(p, run)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -55,11 +62,14 @@ def run(args: argparse.Namespace) -> int:
 
     from mrgs.mission import Mission, MissionConfig, convergence
 
+    output_dir(args.out, "--out")
+    output_file(args.json, "--json")
     cfg = MissionConfig(dataset=args.dataset, robots=args.robots, mode=args.mode,
                         speed=args.speed, out=args.out,
                         timeout=args.timeout if args.timeout is not None
                         else max(120.0, 40.0 * (args.robots or 3)),
-                        every=args.every, method=args.method)
+                        every=args.every, method=args.method,
+                        robot_args=robot_passthrough(args))
     console = Console(stderr=True)
     mission = Mission(cfg)
     console.print(f"mission: {len(mission.plans)} robots "
@@ -128,7 +138,6 @@ def run(args: argparse.Namespace) -> int:
     for p in plots:
         print(f"plot: {p}")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(report.to_dict(), indent=2))
     if server is not None:
         if args.linger > 0:

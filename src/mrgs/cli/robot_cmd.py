@@ -12,6 +12,9 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from mrgs.cli.args import number, output_dir, port
+from mrgs.cli.config import enable_config
+from mrgs.cli.node_options import add_dam_stream_options, dam_policy, stream_config
 from mrgs.errors import ConfigError
 from mrgs.geometry import Pose2
 
@@ -36,10 +39,10 @@ def register(sub: Any) -> None:
                    default="distributed")
     p.add_argument("--source", help="bag, CARMEN log (log:PATH) or ros2:/topic")
     p.add_argument("--topic", default="/map", help="map topic in a bag (default: /map)")
-    p.add_argument("--every", type=int, default=25,
+    p.add_argument("--every", type=number(int, 1), default=25,
                    help="CARMEN sources: a map every K scans (default: 25)")
     p.add_argument("--run", help="CARMEN sources: robot run I/N of the log (e.g. 0/3)")
-    p.add_argument("--speed", type=float, default=1.0,
+    p.add_argument("--speed", type=number(float, 0), default=1.0,
                    help="replay speed factor; 0 = as fast as possible (default: 1)")
     p.add_argument("--out", type=Path, help="folder for complete map + status.json")
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
@@ -47,21 +50,18 @@ def register(sub: Any) -> None:
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh endpoint to connect to (repeatable)")
     p.add_argument("--no-multicast", action="store_true", help="disable multicast scouting")
-    p.add_argument("--lease", type=float, default=3.0,
+    p.add_argument("--lease", type=number(float, 0, above=True), default=3.0,
                    help="seconds of silence before a teammate is declared lost (default: 3)")
     p.add_argument("--zenoh-config", action="append", default=[], metavar="PATH=JSON",
                    help="extra Zenoh config entry, e.g. 'gateway={\"south\": [...]}' to "
                         "relay between two links (a chain A-B-C; repeatable)")
     p.add_argument("--reference", help="robot whose frame is the complete map's")
     p.add_argument("--method", default="auto", help="alignment method (default: auto)")
-    p.add_argument("--dam-interval", type=float, default=5.0,
-                   help="map dam: minimum seconds between published maps (default: 5)")
-    p.add_argument("--dam-min-change", type=int, default=50,
-                   help="map dam: minimum changed cells to publish (default: 50)")
-    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    p.add_argument("--duration", type=number(float, 0, above=True),
+                   help="stop after this many seconds")
     p.add_argument("--dashboard", action="store_true",
                    help="serve the live dashboard of what this robot hears")
-    p.add_argument("--port", type=int, default=8765,
+    p.add_argument("--port", type=port, default=8765,
                    help="dashboard port on 127.0.0.1 (default: 8765; 0 = any free port)")
     ros = p.add_argument_group("ROS 2 (rmw_zenoh; see docs/ros2.md)")
     ros.add_argument("--tf", default="ros2:/tf",
@@ -70,8 +70,10 @@ def register(sub: Any) -> None:
                      help="the robot's Zenoh router (default: tcp/localhost:7447)")
     ros.add_argument("--ros2-publish", action="store_true",
                      help="publish the complete map and teammates' tf to the ROS 2 graph")
-    ros.add_argument("--ros2-domain", type=int, default=0, help="ROS_DOMAIN_ID (default: 0)")
-    p.set_defaults(func=run)
+    ros.add_argument("--ros2-domain", type=number(int, 0, 232), default=0,
+                     help="ROS_DOMAIN_ID (default: 0)")
+    add_dam_stream_options(p)
+    enable_config(p, run)
 
 
 def read_team_key(path: Path | None) -> bytes:
@@ -80,11 +82,13 @@ def read_team_key(path: Path | None) -> bytes:
     Raises:
         ConfigError: No key, unreadable file, or a key shorter than 16 bytes.
     """
+    where = "$MRGS_TEAM_KEY"
     if path is not None:
+        where = f"team key file {path}"
         try:
             key = path.read_bytes().strip()
         except OSError as exc:
-            raise ConfigError(f"cannot read team key file {path}: {exc}") from exc
+            raise ConfigError(f"cannot read {where}: {exc.strerror or exc}") from None
     else:
         env = os.environ.get("MRGS_TEAM_KEY")
         if not env:
@@ -92,7 +96,7 @@ def read_team_key(path: Path | None) -> bytes:
                               "(every message is signed with it)")
         key = env.encode()
     if len(key) < 16:
-        raise ConfigError(f"team key must be at least 16 bytes, got {len(key)}")
+        raise ConfigError(f"{where}: team key must be at least 16 bytes, got {len(key)}")
     return key
 
 
@@ -126,7 +130,6 @@ def _zenoh_extra(entries: list[str]) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``mrgs robot``."""
-    from mrgs.dam import DamPolicy
     from mrgs.identity import check_robot_id, default_robot_id
     from mrgs.node.robot import NodeConfig, RobotNode
     from mrgs.node.sources import load_source, parse_source
@@ -134,6 +137,9 @@ def run(args: argparse.Namespace) -> int:
 
     robot_id = check_robot_id(args.robot_id or default_robot_id())
     key = read_team_key(args.team_key_file)
+    dam, stream = dam_policy(args), stream_config(args)
+    if args.out is not None:
+        output_dir(args.out, "--out")
     if args.mode != "central" and not args.source:
         raise ConfigError(f"a {args.mode} robot needs --source")
     source: Any = None
@@ -153,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = NodeConfig(
         robot_id=robot_id, team=args.team, key=key, mode=args.mode, out=args.out,
         speed=0.0 if live else args.speed, reference=args.reference, method=args.method,
-        dam=DamPolicy(min_interval=args.dam_interval, min_changed_cells=args.dam_min_change),
+        dam=dam, stream=stream,
     )
     options = ZenohOptions(listen=tuple(args.listen), connect=tuple(args.connect),
                            multicast_scouting=not args.no_multicast,

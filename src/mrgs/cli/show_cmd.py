@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from mrgs.cli.args import number, output_file
 from mrgs.errors import ConfigError, GeometryError
 from mrgs.geometry import Pose2
 
@@ -42,7 +43,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument("map", type=Path, help="map_server YAML file")
     p.add_argument("-o", "--output", type=Path, required=True, help="PNG file to write")
-    p.add_argument("--scale", type=int, default=1, help="pixels per cell (default: 1)")
+    p.add_argument("--scale", type=number(int, 1), default=1, help="pixels per cell (default: 1)")
     p.add_argument("--crop", action="store_true", help="crop to the known cells first")
     p.add_argument("--robot", action="append", default=[], metavar="X,Y,THETA[:LABEL]",
                    help="draw a robot at this world pose (repeatable)")
@@ -55,10 +56,10 @@ def run(args: argparse.Namespace) -> int:
     from mrgs.io.render import save_png
 
     robots = [parse_robot(r) for r in args.robot]
+    output_file(args.output, "-o")
     grid = load_map(args.map)
     if args.crop:
         grid = grid.crop()
-    args.output.parent.mkdir(parents=True, exist_ok=True)
     save_png(grid, args.output, robots, args.scale)
     print(f"{args.output}: {grid.width}x{grid.height} cells at {grid.resolution:g} m, "
           f"scale {args.scale}")

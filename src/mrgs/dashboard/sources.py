@@ -18,10 +18,10 @@ import threading
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, is_dataclass
 from pathlib import Path
-from types import TracebackType
-from typing import Self
+from types import NoneType, TracebackType, UnionType
+from typing import Any, Self, get_args, get_origin, get_type_hints
 
 from mrgs.dashboard.state import DashboardState
 from mrgs.errors import DataError, MrgsError, WireError
@@ -79,6 +79,50 @@ def signed_status_decoder(key: bytes, observer_id: str = "mrgs-dashboard"
         return st
 
     return decode
+
+
+def _check_types(value: Any, where: str, hint: Any = None) -> None:
+    """Check a parsed status against its dataclass annotations, recursively.
+
+    Raises:
+        DataError: A field holds the wrong JSON type (it names the field).
+    """
+    hint = type(value) if hint is None else hint
+    origin, args = get_origin(hint), get_args(hint)
+    if origin is UnionType:
+        if not any(_fits(value, a) for a in args):
+            raise DataError(f"{where}: expected {hint}, got {type(value).__name__}")
+        hint = next(a for a in args if _fits(value, a))
+        origin, args = get_origin(hint), get_args(hint)
+    if not _fits(value, hint):
+        raise DataError(f"{where}: expected {hint}, got {type(value).__name__}")
+    if origin is dict:
+        for k, v in value.items():
+            _check_types(k, f"{where}.{k}", args[0])
+            _check_types(v, f"{where}.{k}", args[1])
+    elif origin is list:
+        for i, v in enumerate(value):
+            _check_types(v, f"{where}[{i}]", args[0])
+    elif is_dataclass(value):
+        hints = get_type_hints(type(value))
+        for f in fields(value):
+            _check_types(getattr(value, f.name), f"{where}: {f.name}", hints[f.name])
+
+
+def _fits(value: Any, hint: Any) -> bool:
+    """Whether ``value`` has the outer type of ``hint`` (ints count as floats)."""
+    base = get_origin(hint) or hint
+    if base is Any:
+        return True
+    if base is NoneType:
+        return value is None
+    if base is float:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if base is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if base is UnionType:
+        return any(_fits(value, a) for a in get_args(hint))
+    return isinstance(value, base)
 
 
 @dataclass
@@ -210,6 +254,7 @@ class StatusFolderSource(_Poller):
             if fresh:
                 try:
                     st = RobotStatus.read(path)
+                    _check_types(st, str(path))
                 except DataError as exc:
                     self.errors[path] = str(exc)
                     self._seen[path].stamp = None
@@ -235,7 +280,8 @@ class StatusFolderSource(_Poller):
         c = st.complete
         if c is not None and c.path:
             p = Path(c.path)
-            p = p if p.is_absolute() else folder / p
+            # the robot writes it beside its status, relative to *its* working folder
+            p = p if p.is_absolute() else folder / p.name
             grid = self._load(p)
             if grid is not None:
                 self.state.update_complete_map(st.robot, grid, c.version)

@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, NamedTuple, TypedDict, Unpack
 
-from mrgs.errors import BagError, ConfigError
+from mrgs.errors import BagError, ConfigError, MrgsError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 from mrgs.io.rosmsg import (
@@ -104,6 +104,10 @@ def _open(path: str | Path) -> Iterator[Any]:
         raise BagError(f"{p}: cannot open bag: {exc}") from None
     try:
         yield reader
+    except MrgsError:
+        raise
+    except Exception as exc:  # rosbags and its decompressors raise assorted errors
+        raise BagError(f"{p}: cannot read bag: {type(exc).__name__}: {exc}") from None
     finally:
         reader.close()
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 import bz2
 import gzip
 import math
+import zlib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -261,7 +262,7 @@ def _open_text(path: Path) -> str:
             raw = path.read_bytes()
     except FileNotFoundError as exc:
         raise LogError(f"{path}: no such log file") from exc
-    except (OSError, EOFError, ValueError) as exc:
+    except (OSError, EOFError, ValueError, zlib.error) as exc:
         raise LogError(f"{path}: cannot read or decompress: {exc}") from exc
     return raw.decode("latin-1")
 

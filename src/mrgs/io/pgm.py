@@ -89,6 +89,8 @@ def _read_int(data: bytes, pos: int, field: str, name: str) -> tuple[int, int]:
     if pos == start:
         got = "end of file" if start >= len(data) else repr(data[start : start + 8])
         raise MapFileError(f"{name}: PGM header: expected {field}, got {got}")
+    if pos - start > 18:
+        raise MapFileError(f"{name}: PGM header: {field} has {pos - start} digits")
     return int(data[start:pos]), pos
 
 
@@ -160,6 +162,9 @@ def parse_pgm(data: bytes, name: str = "<bytes>") -> tuple[PixelArray, int]:
             values = np.array(tokens[:count], dtype=np.int64)
         except ValueError as exc:
             raise MapFileError(f"{name}: plain PGM has a non-numeric sample ({exc})") from None
+        except OverflowError:
+            raise MapFileError(f"{name}: plain PGM has a sample outside 0..{header.maxval} "
+                               "(too many digits)") from None
         if values.size and (int(values.min()) < 0 or int(values.max()) > header.maxval):
             bad = int(np.count_nonzero((values < 0) | (values > header.maxval)))
             raise MapFileError(f"{name}: {bad} PGM samples are outside 0..{header.maxval}")

@@ -1,0 +1,88 @@
+"""The map dam and map stream options, shared by ``mrgs robot`` and ``mrgs mission``.
+
+``mrgs robot`` builds its :class:`~mrgs.dam.DamPolicy` and
+:class:`~mrgs.wire.publisher.StreamConfig` from them; ``mrgs mission`` takes the same
+options and hands them on to every robot process (:func:`robot_passthrough`).
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from mrgs.cli.args import number
+
+__all__ = ["add_dam_stream_options", "dam_policy", "robot_passthrough", "stream_config"]
+
+
+def add_dam_stream_options(p: argparse.ArgumentParser) -> None:
+    """Add the ``--dam-*`` and ``--stream-*`` options to ``p`` (one argument group)."""
+    g = p.add_argument_group("map dam and map stream")
+    g.add_argument("--dam-interval", type=number(float, 0), default=5.0, metavar="SECONDS",
+                   help="map dam: minimum seconds between published maps (default: 5)")
+    g.add_argument("--dam-min-change", type=number(int, 0), default=50, metavar="CELLS",
+                   help="map dam: minimum changed cells to publish (default: 50)")
+    g.add_argument("--stream-tile", type=number(int, 4, 1024), default=32, metavar="CELLS",
+                   help="map stream: tile edge in cells (default: 32)")
+    g.add_argument("--stream-codec", action="append", default=[], metavar="CODEC",
+                   help="map stream: codec tried on each delta, the smallest wins "
+                        "(repeatable; default: mrgs-cm)")
+    g.add_argument("--stream-keyframe-codec", action="append", default=[], metavar="CODEC",
+                   help="map stream: codec tried on each keyframe (repeatable; default: as "
+                        "--stream-codec)")
+    g.add_argument("--stream-large-codec", action="append", default=[], metavar="CODEC",
+                   help="map stream: codec for payloads over --stream-large-cells cells")
+    g.add_argument("--stream-large-cells", type=number(int, 0), default=1 << 17,
+                   metavar="CELLS",
+                   help="map stream: cells above which a payload counts as large "
+                        "(default: 131072; 0 = never)")
+    g.add_argument("--stream-keyframe-every", type=number(int, 0), default=0, metavar="N",
+                   help="map stream: a keyframe after this many deltas (default: 0 = never)")
+    g.add_argument("--stream-keyframe-interval", type=number(float, 0), default=120.0,
+                   metavar="SECONDS",
+                   help="map stream: a keyframe after this many seconds (default: 120)")
+    g.add_argument("--stream-digest-interval", type=number(float, 0), default=30.0,
+                   metavar="SECONDS",
+                   help="map stream: a digest after this many idle seconds (default: 30)")
+
+
+def dam_policy(args: argparse.Namespace) -> Any:
+    """The :class:`~mrgs.dam.DamPolicy` of the options."""
+    from mrgs.dam import DamPolicy
+
+    return DamPolicy(min_interval=args.dam_interval, min_changed_cells=args.dam_min_change)
+
+
+def stream_config(args: argparse.Namespace) -> Any:
+    """The :class:`~mrgs.wire.publisher.StreamConfig` of the options.
+
+    Raises:
+        ConfigError: An unknown codec.
+    """
+    from mrgs.wire.publisher import StreamConfig
+
+    return StreamConfig(tile=args.stream_tile, codecs=tuple(args.stream_codec),
+                        keyframe_codecs=tuple(args.stream_keyframe_codec),
+                        large_codecs=tuple(args.stream_large_codec),
+                        large_cells=args.stream_large_cells,
+                        keyframe_every=args.stream_keyframe_every,
+                        keyframe_interval=args.stream_keyframe_interval,
+                        digest_interval=args.stream_digest_interval)
+
+
+def robot_passthrough(args: argparse.Namespace) -> tuple[str, ...]:
+    """The ``mrgs robot`` flags that repeat the dam and stream options of ``args``.
+
+    Only options that differ from their defaults are written, so a mission without
+    them starts its robots exactly as before.
+    """
+    reference = argparse.ArgumentParser(add_help=False)
+    add_dam_stream_options(reference)
+    argv: list[str] = []
+    for action in reference._actions:
+        value, flag = getattr(args, action.dest), action.option_strings[0]
+        if value == action.default:
+            continue
+        for v in value if isinstance(value, list) else [value]:
+            argv += [flag, str(v)]
+    return tuple(argv)
