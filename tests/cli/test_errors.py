@@ -458,8 +458,10 @@ USAGE = [
 
 
 @pytest.mark.parametrize(("argv", "flag"), USAGE, ids=[" ".join(a) for a, _ in USAGE])
-def test_bad_numbers_are_usage_errors(argv: list[str], flag: str,
+def test_bad_numbers_are_usage_errors(argv: list[str], flag: str, tmp_path: Path,
+                                      monkeypatch: pytest.MonkeyPatch,
                                       capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.chdir(tmp_path)  # were the number accepted, nothing lands in the checkout
     with pytest.raises(SystemExit) as info:
         main(argv)
     assert info.value.code == 2
