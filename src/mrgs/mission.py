@@ -136,6 +136,8 @@ def _sources(dataset: str, robots: int | None, every: int) -> list[tuple[str, st
         bags = sorted(p for p in path.iterdir() if p.suffix in {".bag", ".db3", ".mcap"})
         if not bags:
             raise ConfigError(f"no bags in {path}")
+        if robots is not None and robots > len(bags):
+            raise ConfigError(f"{path} holds {len(bags)} bags; asked for {robots} robots")
         bags = bags[: robots or len(bags)]
         return [(f"robot{i + 1}", str(p), None) for i, p in enumerate(bags)]
     n = robots or 3
@@ -154,6 +156,8 @@ def plan_mission(cfg: MissionConfig) -> list[RobotPlan]:
     """
     if cfg.mode not in {"distributed", "central", "mixed"}:
         raise ConfigError(f"unknown mission mode {cfg.mode!r}: distributed, central or mixed")
+    if cfg.robots is not None and cfg.robots < 1:
+        raise ConfigError(f"a mission needs at least one robot, asked for {cfg.robots}")
     plans = []
     for i, (rid, src, run) in enumerate(_sources(cfg.dataset, cfg.robots, cfg.every)):
         if cfg.mode == "distributed":

@@ -371,6 +371,9 @@ def _output_cases() -> list[Case]:
         Case("mission-dataset-missing", lambda f: (
             ["mission", "--dataset", str(f.root / "nothing.log"), "--out", str(f.root / "ms")],
             [str(f.root / "nothing.log")])),
+        Case("mission-dataset-too-few-bags", lambda f: (
+            ["mission", "--dataset", str(_one_bag_dir(f)), "--robots", "2", "--out",
+             str(f.root / "ms")], [str(f.root / "one-bag")])),
         Case("mission-dataset-empty-folder", lambda f: (
             ["mission", "--dataset", str(_empty_dir(f)), "--out", str(f.root / "ms")],
             [str(f.root / "no-bags")])),
@@ -380,6 +383,13 @@ def _output_cases() -> list[Case]:
 def _ok_log(f: Files) -> Path:
     p = f.root / "ok.log"
     p.write_text("\n".join(_flaser(i) for i in range(40)) + "\n")
+    return p
+
+
+def _one_bag_dir(f: Files) -> Path:
+    p = f.root / "one-bag"
+    p.mkdir(exist_ok=True)
+    (p / "a.bag").write_bytes(b"")
     return p
 
 
@@ -477,6 +487,17 @@ def test_mission_on_a_log_rejects_negative_robots(tmp_path: Path,
     with pytest.raises(SystemExit) as info:
         main(["mission", "--dataset", str(log), "--robots", "-1", "--out", str(tmp_path / "m")])
     assert info.value.code == 2
+
+
+@pytest.mark.parametrize("robots", [0, -1])
+def test_mission_plan_rejects_fewer_than_one_robot(tmp_path: Path, robots: int) -> None:
+    from mrgs.errors import ConfigError
+    from mrgs.mission import MissionConfig, plan_mission
+
+    log = tmp_path / "a.log"
+    log.write_text(_flaser(0) + "\n")
+    with pytest.raises(ConfigError, match="at least one robot"):
+        plan_mission(MissionConfig(dataset=str(log), robots=robots))
 
 
 # --- outputs into folders that do not exist yet are created ---------------------------
