@@ -8,6 +8,8 @@ from typing import Any
 
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mrgs.cli.config import ConfiguredCommand
 from mrgs.cli.main import build_parser, main
@@ -161,3 +163,33 @@ def test_readme_example_is_a_valid_robot_config(tmp_path: Path) -> None:
     ns = resolved(["robot", "--config", str(cfg)])
     assert ns.connect == ["tcp/192.0.2.2:7447", "tcp/192.0.2.3:7447"] and ns.no_multicast
     assert ns.dam_interval == 2.0 and ns.stream_codec == ["mrgs-cm"] and ns.out == Path("r1/")
+
+
+_TEXT = st.text(st.characters(blacklist_categories=("Cs", "Cc")), min_size=1, max_size=12
+                ).filter(lambda s: not s.startswith("-") and s.strip() == s and s != "")
+
+
+@settings(max_examples=40, deadline=None)
+@given(team=_TEXT, topic=_TEXT, connect=st.lists(_TEXT, max_size=3),
+       speed=st.floats(0, 1e6, allow_nan=False), every=st.integers(1, 10**9),
+       lease=st.floats(1e-3, 1e3), port=st.integers(0, 65535),
+       keyframe_interval=st.floats(0, 1e4), multicast=st.booleans())
+def test_any_flags_round_trip_through_the_printed_file(
+        team: str, topic: str, connect: list[str], speed: float, every: int, lease: float,
+        port: int, keyframe_interval: float, multicast: bool) -> None:
+    import tempfile
+
+    argv = ["robot", "--team", team, "--topic", topic, "--speed", repr(speed),
+            "--every", str(every), "--lease", repr(lease), "--port", str(port),
+            "--stream-keyframe-interval", repr(keyframe_interval)]
+    for c in connect:
+        argv += ["--connect", c]
+    if not multicast:
+        argv.append("--no-multicast")
+    want = resolved(argv)
+    command = want.func
+    assert isinstance(command, ConfiguredCommand)
+    with tempfile.TemporaryDirectory() as d:
+        cfg = Path(d) / "robot.yaml"
+        cfg.write_text(command.dump(want))
+        assert options(resolved(["robot", "--config", str(cfg)])) == options(want)
