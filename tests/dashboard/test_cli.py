@@ -22,8 +22,9 @@ def test_needs_a_source(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> N
     assert "no such file or folder" in capsys.readouterr().err
     assert main(["dashboard", "--status", str(tmp_path), "--catch-up"]) == 1
     assert "need --team" in capsys.readouterr().err
-    assert main(["dashboard", "--status", str(tmp_path), "--port", "70000"]) == 1
-    assert "--port" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as usage:  # a usage error, as every bad number
+        main(["dashboard", "--status", str(tmp_path), "--port", "70000"])
+    assert usage.value.code == 2 and "argument --port" in capsys.readouterr().err
     key = tmp_path / "key"
     key.write_text("  \n")
     assert main(["dashboard", "--team", "t", "--team-key-file", str(key)]) == 1
