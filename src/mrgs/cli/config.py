@@ -128,9 +128,10 @@ class ConfiguredCommand:
             raise ConfigError(f"--config {path}: expected a mapping of option: value, "
                               f"got a {type(doc).__name__}")
         for key, value in doc.items():
-            action = self.options.get(str(key).replace("_", "-"))
+            name = str(key).replace("_", "-")
+            action = self.options.get(name)
             if action is None:
-                near = difflib.get_close_matches(str(key), list(self.options), n=1)
+                near = difflib.get_close_matches(name, list(self.options), n=1)
                 hint = f"; did you mean {near[0]!r}?" if near else ""
                 raise ConfigError(f"--config {path}: unknown option {key!r}{hint}")
             yield action.dest, self._typed(action, value, f"--config {path}: {key}")
