@@ -193,3 +193,12 @@ def test_any_flags_round_trip_through_the_printed_file(
         cfg = Path(d) / "robot.yaml"
         cfg.write_text(command.dump(want))
         assert options(resolved(["robot", "--config", str(cfg)])) == options(want)
+
+
+def test_default_options_are_the_library_defaults() -> None:
+    from mrgs.cli.node_options import dam_policy, stream_config
+    from mrgs.dam import DamPolicy
+    from mrgs.wire.publisher import StreamConfig
+
+    ns = resolved(["robot"])
+    assert stream_config(ns) == StreamConfig() and dam_policy(ns) == DamPolicy()
