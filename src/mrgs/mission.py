@@ -80,6 +80,8 @@ class MissionConfig:
     dashboard: bool = False
     port: int = 0
     method: str = "auto"
+    #: Extra ``mrgs robot`` flags for every robot (the mission's dam and stream options).
+    robot_args: tuple[str, ...] = ()
 
 
 @dataclass
@@ -132,6 +134,8 @@ def _sources(dataset: str, robots: int | None, every: int) -> list[tuple[str, st
         bags = sorted(p for p in path.iterdir() if p.suffix in {".bag", ".db3", ".mcap"})
         if not bags:
             raise ConfigError(f"no bags in {path}")
+        if robots is not None and robots > len(bags):
+            raise ConfigError(f"{path} holds {len(bags)} bags; asked for {robots} robots")
         bags = bags[: robots or len(bags)]
         return [(f"robot{i + 1}", str(p), None) for i, p in enumerate(bags)]
     n = robots or 3
@@ -150,6 +154,8 @@ def plan_mission(cfg: MissionConfig) -> list[RobotPlan]:
     """
     if cfg.mode not in {"distributed", "central", "mixed"}:
         raise ConfigError(f"unknown mission mode {cfg.mode!r}: distributed, central or mixed")
+    if cfg.robots is not None and cfg.robots < 1:
+        raise ConfigError(f"a mission needs at least one robot, asked for {cfg.robots}")
     plans = []
     for i, (rid, src, run) in enumerate(_sources(cfg.dataset, cfg.robots, cfg.every)):
         if cfg.mode == "distributed":
@@ -183,6 +189,7 @@ def robot_argv(plan: RobotPlan, cfg: MissionConfig, team: str, key_file: Path, p
     extra = ["--every", str(cfg.every), "--method", cfg.method]
     if plan.run is not None:
         extra += ["--run", f"{plan.run[0]}/{plan.run[1]}"]
+    extra += list(cfg.robot_args)
     return launch.robot_argv(team, launch.RobotSpec(
         plan.robot_id, cfg.out / plan.robot_id, key_file, plan.mode, plan.source,
         listen=[f"tcp/127.0.0.1:{port}"], connect=[f"tcp/127.0.0.1:{p}" for p in connect],

@@ -506,6 +506,10 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of ``mrgs bench compression``."""
     from rich.console import Console
 
+    from mrgs.cli.args import output_file
+
+    output_file(args.json, "--json")
+    output_file(args.plot, "--plot")
     codecs = _codecs(args.codec)
     if args.runs < 1 or args.killian_runs < 1:
         raise ConfigError(f"--runs and --killian-runs must be at least 1, got {args.runs} "

@@ -11,6 +11,7 @@ import argparse
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from mrgs.cli.args import output_file
 from mrgs.cli.choices import FUSION_METHODS as METHODS
 from mrgs.errors import ConfigError, FusionError, GeometryError
 
@@ -45,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from mrgs.fusion import align, merge
     from mrgs.io.mapfile import load_map, save_map
 
+    output_file(args.output, "-o")
     a, b = load_map(args.map_a), load_map(args.map_b)
     if args.transform is not None:
         transform = parse_transform(args.transform)

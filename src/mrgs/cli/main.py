@@ -5,7 +5,9 @@ sets ``func`` (a callable taking the parsed namespace and returning an exit code
 Building the parser imports the command modules only: each imports what its command
 runs inside its handler, and ``mrgs bench`` imports only the benchmark it runs, so
 ``mrgs --help`` loads neither OpenCV, numba, Zenoh nor the fusion stack.
-Known errors (:class:`~mrgs.errors.MrgsError`) become one clear line and exit 1.
+Known errors (:class:`~mrgs.errors.MrgsError`) and operating-system errors on files
+(:class:`OSError`, naming the file) become one clear line and exit 1; usage errors are
+argparse's (exit 2).
 """
 
 from __future__ import annotations
@@ -73,7 +75,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code = int(args.func(args))
     except MrgsError as exc:
-        print(f"mrgs {args.command}: error: {exc}", file=sys.stderr)
+        print(f"mrgs {args.command}: error: {_one_line(str(exc))}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        from mrgs.cli.args import describe_os_error
+
+        print(f"mrgs {args.command}: error: {_one_line(describe_os_error(exc))}",
+              file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"mrgs {args.command}: interrupted", file=sys.stderr)
@@ -81,3 +89,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
+def _one_line(text: str) -> str:
+    """``text`` with its line breaks folded, so an error is always one line."""
+    return " ".join(text.split())
