@@ -41,7 +41,7 @@ VALID, LAST = _stream()
 
 
 def _resigned(data: bytes) -> bytes:
-    return data[:-32] + hmac.new(KEY, data[:-32], hashlib.sha256).digest()
+    return data[:-16] + hmac.new(KEY, data[:-16], hashlib.sha256).digest()[:16]
 
 
 def _check(data: bytes) -> None:

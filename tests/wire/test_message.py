@@ -30,7 +30,7 @@ from mrgs.wire import (
     encode_message,
     map_hash,
 )
-from mrgs.wire.message import compress
+from mrgs.wire.message import TAG_BYTES, compress, frame_overhead, pack_compact_pose, peek_kind
 
 KEY = b"test-team-key-0123456789"
 IDS = st.from_regex(r"[A-Za-z0-9._:\-]{1,64}", fullmatch=True)
@@ -80,8 +80,8 @@ def deltas(draw: st.DrawFn) -> Delta:
 @st.composite
 def digests(draw: st.DrawFn) -> Digest:
     info = draw(infos())
-    nb = draw(st.integers(1, 8))
-    n = info.placement.n_tiles
+    nb = draw(st.integers(0, 8))
+    n = info.placement.n_tiles if nb else 0
     hashes = np.array(draw(st.lists(st.integers(0, 2 ** (8 * nb) - 1), min_size=n,
                                     max_size=n)), np.uint64)
     return Digest(info, draw(st.binary(min_size=8, max_size=8)), nb, hashes)
@@ -100,7 +100,9 @@ def requests(draw: st.DrawFn) -> Request:
 
 
 BODIES = (keyframes() | deltas() | digests() | requests()
-          | st.builds(PoseUpdate, st.builds(Pose2, F32, F32, F32))
+          | st.builds(PoseUpdate, st.builds(Pose2, *(st.integers(-10**6, 10**6).map(
+              lambda v: v / 1000.0),) * 2, st.integers(0, 32768).map(
+              lambda v: v * (2.0 * 3.141592653589793 / 65536))))
           | st.builds(StatusBody, st.binary(max_size=200)))
 
 
@@ -160,14 +162,57 @@ def test_forged_message_is_bad_signature() -> None:
 
 def test_unknown_version_is_bad_version() -> None:
     data = bytearray(_pose_message())
-    data[4] = FORMAT_VERSION + 1
+    data[2] = FORMAT_VERSION + 1
     with pytest.raises(WireError) as e:
         decode_message(bytes(data), KEY)
     assert e.value.reason == "bad_version"
 
 
+def test_format_1_message_is_bad_version() -> None:
+    """A message of the old format (``MRGS`` 0x01 header, 32-byte tag) is a counted rejection."""
+    import hashlib
+    import hmac
+    head = b"MRGS" + bytes([1, int(Kind.POSE), 0, 5]) + b"alpha" + bytes([1, 1, 0, 12])
+    signed = head + struct.pack(">d", 2.5) + struct.pack(">fff", 1.0, 2.0, 0.5)
+    old = signed + hmac.new(KEY, signed, hashlib.sha256).digest()
+    with pytest.raises(WireError) as e:
+        decode_message(old, KEY)
+    assert e.value.reason == "bad_version"
+    from mrgs.wire import TeamMaps
+    team = TeamMaps(Endpoint("beta", KEY))
+    assert team.receive(old) == []
+    assert team.rejected["bad_version"] == 1
+
+
+def test_tag_is_hmac_sha256_truncated_to_128_bits() -> None:
+    import hashlib
+    import hmac
+    data = _pose_message()
+    assert TAG_BYTES == 16
+    assert data[-16:] == hmac.new(KEY, data[:-16], hashlib.sha256).digest()[:16]
+
+
+@given(st.floats(-2e6, 2e6), st.floats(-2e6, 2e6), st.floats(-100.0, 100.0))
+def test_compact_pose_is_within_a_millimetre_and_a_step(x: float, y: float, th: float) -> None:
+    import math
+    back = decode_message(_pose_message(body=PoseUpdate(Pose2(x, y, th))), KEY).body
+    assert isinstance(back, PoseUpdate)
+    assert abs(back.pose.x - x) <= 5e-4 + 1e-9 and abs(back.pose.y - y) <= 5e-4 + 1e-9
+    d = (back.pose.theta - th + math.pi) % (2 * math.pi) - math.pi
+    assert abs(d) <= math.pi / 65536 + 1e-9
+    assert -math.pi <= back.pose.theta <= math.pi
+
+
+def test_pose_message_overhead_is_measured() -> None:
+    data = _pose_message()
+    body = len(pack_compact_pose(Pose2(1.0, 2.0, 0.5)))
+    assert frame_overhead(data) == len(data) - body
+    assert peek_kind(data) == (int(Kind.POSE), False)
+    assert frame_overhead(b"garbage") == 0 and peek_kind(b"MRGS\x01xx") == (-1, False)
+
+
 @pytest.mark.parametrize(("offset", "value", "reason"), [
-    (0, ord("X"), "bad_magic"), (5, 99, "bad_kind"), (7, 0, "bad_field"), (7, 65, "bad_field"),
+    (0, ord("X"), "bad_magic"), (3, 99, "bad_kind"), (5, 0, "bad_field"), (5, 65, "bad_field"),
 ])
 def test_header_fields_are_checked(offset: int, value: int, reason: str) -> None:
     data = bytearray(_pose_message())
@@ -211,13 +256,13 @@ def test_oversized_grid_is_rejected() -> None:
 def _resign(data: bytes) -> bytes:
     import hashlib
     import hmac
-    return data[:-32] + hmac.new(KEY, data[:-32], hashlib.sha256).digest()
+    return data[:-16] + hmac.new(KEY, data[:-16], hashlib.sha256).digest()[:16]
 
 
 def test_signed_but_invalid_fields_are_bad_field() -> None:
     data = bytearray(_pose_message())
-    body = len(data) - 32 - 12
-    data[body:body + 4] = struct.pack(">f", float("nan"))
+    y_at = len(data) - 16 - 2 - 2  # pose body: x (2 bytes), y (2 bytes), theta (2 bytes)
+    data[y_at] = 0x00              # y becomes a 1-byte varint: one byte is left over
     with pytest.raises(WireError) as e:
         decode_message(_resign(bytes(data)), KEY)
     assert e.value.reason == "bad_field"

@@ -209,7 +209,7 @@ def test_partition_resync_asks_only_for_tiles_whose_hash_differs(
     keyframe = pub.handle(_request(RequestMode.KEYFRAME, 0), 9.2)[0]
     team.receive(reply[0], 9.3)
     assert _exact(_map(team), latest)
-    assert len(out[0]) == (25 + 32) + (6 + 1 + 1 + 1 + 8 + 1 + 1) + 6 * 2  # header+tag, body
+    assert len(out[0]) == (23 + 16) + (6 + 1 + 1 + 1 + 8 + 1 + 1) + 6 * 2  # header+tag, body
     assert len(reply[0]) < len(keyframe) / 5
 
 
@@ -248,7 +248,8 @@ def test_periodic_keyframes_and_poses(make_map: Callable[..., OccupancyGrid],
     assert kinds == [Kind.KEYFRAME, Kind.DELTA, Kind.DELTA] * 2 + [Kind.KEYFRAME]
     team.receive(pub.pose_message(Pose2(9.0, 1.0, 0.5), 7.5), 7.5)
     state = team.get("alpha")
-    assert state is not None and state.pose == Pose2(9.0, 1.0, 0.5)
+    assert state is not None and state.pose is not None
+    assert np.allclose(tuple(state.pose), (9.0, 1.0, 0.5), atol=1e-4)  # compact pose
 
 
 def test_duplicate_reply_is_stale_and_harmless(make_map: Callable[..., OccupancyGrid]) -> None:
@@ -343,3 +344,27 @@ def test_keyframe_interval_forces_keyframes(make_map: Callable[..., OccupancyGri
         grid = grow_map(grid, 1, 0, int(t))
     assert kinds == [Kind.KEYFRAME, Kind.DELTA, Kind.DELTA, Kind.KEYFRAME, Kind.DELTA,
                      Kind.KEYFRAME]
+
+
+def test_summary_digest_repairs_a_lost_delta_with_the_delta_itself(
+        make_map: Callable[..., OccupancyGrid], grow_map: Grow) -> None:
+    """A summary digest (no tile hashes) costs tens of bytes; a receiver one version
+    behind asks for the changes since its version and gets exactly the lost delta."""
+    pub, team = _pair()
+    grid = make_map(4)
+    team.receive(pub.publish(grid, 0.0, now=0.0)[0], 0.0)
+    grown = grow_map(grid, 1, 1, 3)
+    pub.publish(grown, 1.0, now=1.0)  # lost
+    summary = pub.digest(2.0, summary=True)
+    full = pub.digest(2.0)
+    assert len(summary) < len(full)
+    body = Endpoint("zulu", KEY).open(summary).body
+    assert getattr(body, "hash_bytes", None) == 0
+    out = team.receive(summary, 2.0)
+    req = Endpoint("zulu", KEY).open(out[0]).body
+    assert isinstance(req, Request) and req.mode == RequestMode.SINCE and req.have == 1
+    reply = pub.handle(Endpoint("zulu", KEY).open(out[0]), 2.1)
+    assert _kind(reply[0]) == Kind.DELTA
+    team.receive(reply[0], 2.2)
+    assert _exact(_map(team), grown)
+    assert team.receive(pub.digest(3.0, summary=True), 3.0) == []  # in sync: silence

@@ -51,7 +51,7 @@ from mrgs.transport.base import Congestion, Priority
 from mrgs.transport.keys import parse_key
 from mrgs.tree import MergeTree
 from mrgs.wire import Endpoint, MapPublisher, StreamConfig, TeamMaps
-from mrgs.wire.message import HASH_BYTES, Kind, Request, RequestMode
+from mrgs.wire.message import HASH_BYTES, Kind, Request, RequestMode, peek_kind
 
 __all__ = ["MODES", "NodeConfig", "RobotNode"]
 
@@ -335,7 +335,7 @@ class RobotNode:
         with self._team_lock:
             out = self.team.receive(payload, time.monotonic())
         for data in out:
-            kind = data[5] if len(data) > 5 else -1
+            kind = peek_kind(data)[0]
             if kind == Kind.REQUEST:
                 self._send(data, f"{self._me}/req", _CTRL_QOS)
             else:

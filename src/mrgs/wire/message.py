@@ -1,10 +1,10 @@
-"""The signed binary message format of mrgs (format version 1).
+"""The signed binary message format of mrgs (format version 2).
 
 Every message is ``header || body || tag``; fixed-size numbers are big-endian,
 ``uv`` is an unsigned LEB128 varint and ``sv`` a zigzag-coded signed one::
 
-    magic      4   b"MRGS"
-    version    u8  format version (1)
+    magic      2   b"MR"
+    version    u8  format version (2; format 1 began b"MRGS" 0x01, see below)
     kind       u8  :class:`Kind`
     flags      u8  bit 0 reply, bit 1 body carries a pose, bit 2 delta keeps the
                    base's GridInfo (omitted); other bits 0
@@ -16,7 +16,7 @@ Every message is ``header || body || tag``; fixed-size numbers are big-endian,
     body_len   uv  (< 2**32)
     stamp      f64 seconds, finite
     body       body_len bytes, by kind (below)
-    tag        32  HMAC-SHA256(team key, header || body)
+    tag        16  HMAC-SHA256(team key, header || body), first 128 bits (RFC 2104 §5)
 
 Bodies: ``GridInfo`` is ``width uv, height uv, resolution f64, origin x, y,
 theta f64, row0 sv, col0 sv, tile uv, anchor uv`` (the version whose keyframe
@@ -28,12 +28,20 @@ ASCII``; a pose is three f32 (x, y, theta).
   flag bit 2, n_tiles uv and tile uv), map_hash[8], codec, n_changed uv, [pose],
   packbits(changed-tile mask), payload`` (codec of the changed tiles stacked as a
   ``(n_changed * T) x T`` grid, in tile order)
-* pose: ``pose``
-* digest: ``GridInfo, map_hash[8], hash_bytes u8, hashes`` (one per tile)
+* pose: ``x sv, y sv`` (millimetres), ``theta u16`` (2π/65536 rad steps): 5..12 bytes
+  instead of 12, well inside the 5 cm / 2° deadband poses are sent with
+* digest: ``GridInfo, map_hash[8], hash_bytes u8, hashes`` (one per tile; a *summary*
+  digest has ``hash_bytes`` 0 and no tile hashes)
 * request: ``target id (u8 length + bytes), target_epoch uv, mode u8 (0 keyframe,
   1 everything since ``have``, 2 listed tiles), have uv, have_hash[8],
   digest_version uv, n uv, n x (i sv, j sv)`` (lattice tile indices)
 * status: opaque bytes (a signed JSON status document, say)
+
+Format 1 (magic ``MRGS``, 32-byte tag, f32 poses) is not decoded: its messages are
+``bad_version`` rejections, as is any version other than :data:`FORMAT_VERSION`.
+The fixed cost of a message is ``14 + len(robot_id)`` bytes of header at least
+(varints grow with their values; the epoch, microseconds since 1970, takes 8) plus the
+16-byte tag: :func:`frame_overhead` measures it per message.
 
 Decoding validates everything and raises :class:`~mrgs.errors.WireError` with a
 short ``reason``: ``truncated``, ``trailing``, ``bad_magic``, ``bad_version``,
@@ -79,22 +87,29 @@ __all__ = [
     "StatusBody",
     "decode_message",
     "encode_message",
+    "frame_overhead",
     "map_hash",
+    "pack_compact_pose",
+    "peek_kind",
 ]
 
-MAGIC = b"MRGS"
-FORMAT_VERSION = 1
-TAG_BYTES = 32
+MAGIC = b"MR"
+FORMAT_VERSION = 2
+#: Bytes of the HMAC-SHA256 tag kept (RFC 2104 §5: the leftmost t >= 80 bits, t >= L/2).
+TAG_BYTES = 16
+_V1_MAGIC = b"MRGS"
 HASH_BYTES = 8
 MAX_ID_BYTES = 64
 FLAG_REPLY = 0x01
 FLAG_POSE = 0x02
 FLAG_SAME_GRID = 0x04
 
-_HEAD = struct.Struct(">4sBBBB")
+_HEAD = struct.Struct(">2sBBBB")
 _STAMP = struct.Struct(">d")
 _ORIGIN = struct.Struct(">dddd")
 _POSE = struct.Struct(">fff")
+_THETA = struct.Struct(">H")
+_THETA_STEPS = 1 << 16
 _U32 = (1 << 32) - 1
 _U64 = (1 << 64) - 1
 
@@ -356,7 +371,7 @@ def _pack_body(body: Body) -> bytes:
                          _pack_pose(body.pose),
                          np.packbits(body.mask).tobytes(), body.payload))
     if isinstance(body, PoseUpdate):
-        return _POSE.pack(*body.pose)
+        return pack_compact_pose(body.pose)
     if isinstance(body, StatusBody):
         return bytes(body.payload)
     if isinstance(body, Digest):
@@ -369,6 +384,23 @@ def _pack_body(body: Body) -> bytes:
                      _uv(body.have, _U32), _hash(body.have_hash, "request hash"),
                      _uv(body.digest_version, _U32),
                      _uv(int(np.asarray(body.tiles).shape[0]), _U32), tiles))
+
+
+def pack_compact_pose(pose: Pose2) -> bytes:
+    """``x, y`` in millimetres (zigzag varints) and ``theta`` in 2π/65536 steps (u16).
+
+    Raises:
+        ValueError: A coordinate beyond ±2147 km or not finite.
+    """
+    turns = (pose.theta / (2.0 * math.pi)) % 1.0
+    step = round(turns * _THETA_STEPS) % _THETA_STEPS
+    return (_sv(round(pose.x * 1000.0)) + _sv(round(pose.y * 1000.0))
+            + _THETA.pack(step))
+
+
+def _tag(key: bytes, signed: bytes) -> bytes:
+    """The leftmost :data:`TAG_BYTES` of HMAC-SHA256 (RFC 2104 §5 truncation)."""
+    return hmac.new(key, signed, hashlib.sha256).digest()[:TAG_BYTES]
 
 
 def encode_message(msg: Message, key: bytes) -> bytes:
@@ -388,10 +420,10 @@ def encode_message(msg: Message, key: bytes) -> bytes:
         head = b"".join((_HEAD.pack(MAGIC, FORMAT_VERSION, int(msg.kind), flags, len(rid)),
                          rid, _uv(msg.epoch), _uv(msg.seq), _uv(msg.version, _U32),
                          _uv(len(body), _U32), _STAMP.pack(msg.stamp)))
-    except (struct.error, UnicodeEncodeError, ValueError) as e:
+    except (struct.error, UnicodeEncodeError, ValueError, OverflowError) as e:
         raise WireError(f"message header field out of range: {e}", "bad_field") from e
     signed = head + body
-    return signed + hmac.new(key, signed, hashlib.sha256).digest()
+    return signed + _tag(key, signed)
 
 
 def compress(raw: bytes, width: int, codecs: Sequence[str]) -> tuple[str, bytes]:
@@ -503,6 +535,14 @@ def _read_pose(r: _Reader) -> Pose2:
     return Pose2(_finite(x, "pose x"), _finite(y, "pose y"), _finite(th, "pose theta"))
 
 
+def _read_compact_pose(r: _Reader) -> Pose2:
+    x, y = r.sv("pose x"), r.sv("pose y")
+    (step,) = r.unpack(_THETA, "pose theta")
+    assert isinstance(step, int)
+    theta = step * (2.0 * math.pi / _THETA_STEPS)
+    return Pose2(x / 1000.0, y / 1000.0, theta - 2.0 * math.pi if theta > math.pi else theta)
+
+
 def _codec(name: str) -> Codec:
     try:
         return get_codec(name)
@@ -577,9 +617,9 @@ def _read_digest(r: _Reader, lim: Limits) -> Digest:
     info = _read_info(r, lim)
     mh = r.take(HASH_BYTES, "map hash")
     nb = r.take(1, "hash size")[0]
-    if not 1 <= nb <= 8:
-        raise _bad(f"tile hash size {nb} outside 1..8")
-    n = info.placement.n_tiles
+    if not 0 <= nb <= 8:
+        raise _bad(f"tile hash size {nb} outside 0..8")
+    n = info.placement.n_tiles if nb else 0
     raw = np.frombuffer(r.take(n * nb, "tile hashes"), np.uint8).reshape(n, nb)
     full = np.zeros((n, 8), np.uint8)
     full[:, 8 - nb:] = raw
@@ -616,7 +656,10 @@ def decode_message(data: bytes, key: bytes, limits: Limits = DEFAULT_LIMITS) -> 
     """
     if not isinstance(data, bytes):
         data = bytes(data)
-    if data[:4] != MAGIC[:len(data[:4])]:
+    if data[:4] == _V1_MAGIC:
+        raise WireError("format version 1 message (MRGS header); this is format "
+                        f"{FORMAT_VERSION}", "bad_version")
+    if data[:2] != MAGIC[:len(data[:2])]:
         raise WireError("not an mrgs message (bad magic)", "bad_magic")
     if len(data) > limits.max_message:
         raise WireError(f"message of {len(data)} bytes exceeds {limits.max_message}", "oversized")
@@ -643,8 +686,7 @@ def decode_message(data: bytes, key: bytes, limits: Limits = DEFAULT_LIMITS) -> 
         raise WireError(f"message truncated: body of {body_len} bytes announced", "truncated")
     if end + TAG_BYTES < len(data):
         raise WireError(f"{len(data) - end - TAG_BYTES} trailing bytes after the tag", "trailing")
-    tag = hmac.new(key, data[:end], hashlib.sha256).digest()
-    if not hmac.compare_digest(tag, data[end:end + TAG_BYTES]):
+    if not hmac.compare_digest(_tag(key, data[:end]), data[end:end + TAG_BYTES]):
         raise WireError("signature does not match the team key", "bad_signature")
     try:
         robot_id = data[_HEAD.size:fixed_at].decode("ascii")
@@ -664,7 +706,7 @@ def decode_message(data: bytes, key: bytes, limits: Limits = DEFAULT_LIMITS) -> 
     reader: dict[int, Callable[[], Body]] = {
         Kind.KEYFRAME: lambda: _read_keyframe(r, has_pose, limits),
         Kind.DELTA: lambda: _read_delta(r, has_pose, same_grid, limits),
-        Kind.POSE: lambda: PoseUpdate(_read_pose(r)),
+        Kind.POSE: lambda: PoseUpdate(_read_compact_pose(r)),
         Kind.DIGEST: lambda: _read_digest(r, limits),
         Kind.REQUEST: lambda: _read_request(r, limits),
         Kind.STATUS: lambda: StatusBody(r.rest()),
@@ -673,3 +715,28 @@ def decode_message(data: bytes, key: bytes, limits: Limits = DEFAULT_LIMITS) -> 
     if kind == Kind.POSE:
         r.done("pose")
     return Message(robot_id, epoch, seq, map_ver, stamp, body, bool(flags & FLAG_REPLY))
+
+
+def peek_kind(data: bytes) -> tuple[int, bool]:
+    """``(kind, reply flag)`` read from an encoded message's header, unverified.
+
+    For accounting and routing of bytes this robot sealed itself; ``(-1, False)`` when
+    ``data`` is not a format :data:`FORMAT_VERSION` message.
+    """
+    if len(data) < _HEAD.size or data[:2] != MAGIC or data[2] != FORMAT_VERSION:
+        return -1, False
+    return data[3], bool(data[4] & FLAG_REPLY)
+
+
+def frame_overhead(data: bytes) -> int:
+    """Bytes of ``data`` that are header and tag rather than body (0 if not a message)."""
+    if peek_kind(data)[0] < 0:
+        return 0
+    h = _Reader(data, _HEAD.size + data[5], len(data))
+    try:
+        for what in ("epoch", "sequence number", "map version"):
+            h.uv(what)
+        body_len = h.uv("body length")
+    except WireError:
+        return 0
+    return max(0, len(data) - body_len)

@@ -236,12 +236,18 @@ class MapPublisher:
             return []
         return [self.digest(now)]
 
-    def digest(self, now: float) -> bytes:
-        """A digest of the current map: version, whole-map hash, per-tile hashes."""
+    def digest(self, now: float, summary: bool = False) -> bytes:
+        """A digest of the current map: version, whole-map hash, per-tile hashes.
+
+        A ``summary`` carries no tile hashes: a receiver holding another version asks
+        for the changes since its own (a delta from the history, else a keyframe).
+        """
         s = self._s
         cur = s.history[s.version]
-        nb = self.config.hash_bytes
-        body = Digest(cur.info, cur.hash, nb, tile_digest(cur.info, cur.cells, nb))
+        nb = 0 if summary else self.config.hash_bytes
+        hashes = (tile_digest(cur.info, cur.cells, nb) if nb
+                  else np.zeros(0, np.uint64))
+        body = Digest(cur.info, cur.hash, nb, hashes)
         s.last_sent = now
         return self.endpoint.seal(s.version, now, body)
 

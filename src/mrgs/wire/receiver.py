@@ -145,6 +145,8 @@ class MapReceiver:
         if self.synced and msg.version < self.version:
             return Outcome(False, "stale")
         info, cells = self.info, self.cells
+        if dg.hash_bytes == 0:  # a summary: version and hash only; ask for what changed
+            return Outcome(True, None, self._ask(now, RequestMode.SINCE))
         if (not self.synced or info is None or cells is None or info.anchor != dg.info.anchor
                 or info.tile != dg.info.tile):
             return Outcome(True, None, self._ask(now, RequestMode.KEYFRAME))
