@@ -1,8 +1,8 @@
 """What a robot reports about itself: ``status.json``, the status message, the dashboard feed.
 
 One :class:`RobotStatus` per robot, serialised as JSON. The robot node writes it to
-``<out>/status.json`` and publishes it (signed) on ``mrgs/<team>/<robot>/status``; the
-dashboard and ``mrgs mission`` read it. Every field has a default so that older or newer
+``<out>/status.json`` and answers (signed) queries for it on ``mrgs/<team>/<robot>/status``;
+the dashboard and ``mrgs mission`` read it. Every field has a default so that older or newer
 readers can parse what they understand (:meth:`RobotStatus.from_dict` ignores unknown keys).
 """
 
@@ -82,6 +82,7 @@ class CompleteStatus:
     unplaced: list[str] = field(default_factory=list)
     transforms: dict[str, dict[str, float]] = field(default_factory=dict)  # robot map -> complete
     poses: dict[str, dict[str, float]] = field(default_factory=dict)       # base_link in complete
+    pose_stamps: dict[str, float] = field(default_factory=dict)  # robot -> stamp of its pose
     width: int = 0
     height: int = 0
     resolution: float = 0.0
@@ -118,6 +119,10 @@ class RobotStatus:
     messages_received: int = 0
     # bytes received from teammates per channel (map, digest, pose, req, status, ...)
     received_by_channel: dict[str, int] = field(default_factory=dict)
+    # bytes sent per channel (map, pose, status, digest, repair, other; sums to bytes_sent)
+    bytes_sent_by_channel: dict[str, int] = field(default_factory=dict)
+    overhead_bytes: int = 0          # header and tag bytes of the messages sent
+    pose_latency: list[float] = field(default_factory=list)  # teammates' poses: arrival - stamp
     rejected: dict[str, int] = field(default_factory=dict)
     peers: dict[str, PeerStatus] = field(default_factory=dict)
     compression: CompressionStatus = field(default_factory=CompressionStatus)

@@ -43,10 +43,10 @@ def forgeries(team: str, robots: Sequence[str], key: bytes, source: str
                     ) -> list[tuple[str, str, bytes]]:
     """Well-formed messages signed with a wrong key, claiming to be each teammate."""
     from mrgs.geometry import Pose2
-    from mrgs.node.sources import load_source, parse_source
+    from mrgs.node.sources import SourceMap, load_source, parse_source
     from mrgs.wire import Endpoint, MapPublisher
 
-    items = list(load_source(parse_source(source)))
+    items = [i for i in load_source(parse_source(source)) if isinstance(i, SourceMap)]
     out = []
     for r in [*robots, "stranger2"]:
         pub = MapPublisher(Endpoint(r, key))

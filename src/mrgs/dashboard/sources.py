@@ -268,7 +268,9 @@ class StatusFolderSource(_Poller):
 class TransportSource(_Service):
     """A silent observer of a team on a :class:`~mrgs.transport.base.Transport`.
 
-    Subscribes to every robot's status (``mrgs/<team>/*/status``), to the team's
+    Asks every robot for its status (a query on ``mrgs/<team>/*/status`` every
+    ``pull_interval`` seconds: robots answer queries instead of pushing their status;
+    a status someone still publishes there is shown too), subscribes to the team's
     liveliness tokens (``mrgs/<team>/alive/*``) and, given the team key, to every
     robot's map stream (``mrgs/<team>/*/map``), whose keyframes and deltas are
     verified and rebuilt by :class:`mrgs.wire.TeamMaps` into local maps. Transport
@@ -285,13 +287,14 @@ class TransportSource(_Service):
             (and to sign catch-up requests).
         catch_up: Ask robots whose map is not held for a keyframe (see the module).
         catch_up_interval: Seconds between two catch-up requests to one robot.
+        pull_interval: Seconds between two status queries (0: never ask).
     """
 
     def __init__(self, transport: Transport, team: str, key: bytes | None,
                  state: DashboardState,
                  status_decoder: Callable[[bytes], RobotStatus] | None = None,
                  observer_id: str = "mrgs-dashboard", catch_up: bool = False,
-                 catch_up_interval: float = 10.0) -> None:
+                 catch_up_interval: float = 10.0, pull_interval: float = 2.0) -> None:
         from mrgs.wire import Endpoint, TeamMaps
 
         self.transport = transport
@@ -311,6 +314,8 @@ class TransportSource(_Service):
         self.catch_up = catch_up
         self.catch_up_interval = catch_up_interval
         self._asked: dict[str, float] = {}
+        self.pull_interval = pull_interval
+        self._puller: _StatusPuller | None = None
 
     def start(self) -> Self:
         """Subscribe and start the worker thread."""
@@ -326,6 +331,8 @@ class TransportSource(_Service):
         self._thread = threading.Thread(target=self._run, name="mrgs-dashboard-observer",
                                         daemon=True)
         self._thread.start()
+        if self.pull_interval > 0:
+            self._puller = _StatusPuller(self, self.pull_interval).start()
         return self
 
     def _joined(self, key: str) -> None:
@@ -413,6 +420,9 @@ class TransportSource(_Service):
 
     def stop(self) -> None:
         """Withdraw the subscriptions and stop the worker; idempotent."""
+        if self._puller is not None:
+            self._puller.stop()
+            self._puller = None
         for h in self._handles:
             h.close()
         self._handles.clear()
@@ -420,3 +430,19 @@ class TransportSource(_Service):
         if self._thread is not None:
             self._thread.join(5.0)
             self._thread = None
+
+
+class _StatusPuller(_Poller):
+    """Queries every robot's status queryable; the answers join the observer's inbox."""
+
+    def __init__(self, source: TransportSource, interval: float) -> None:
+        super().__init__(interval)
+        self.source = source
+
+    def poll(self) -> int:
+        src = self.source
+        replies = src.transport.get(status_key(src.keys), b"",
+                                    timeout=max(0.5, min(2.0, self.interval)))
+        for r in replies:
+            src._inbox.put(Sample(r.key, r.payload))
+        return len(replies)

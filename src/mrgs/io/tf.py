@@ -26,7 +26,8 @@ from mrgs.errors import GeometryError
 from mrgs.geometry import FloatArray, Pose2
 from mrgs.io.rosmsg import StampedTransform, clean_frame
 
-__all__ = ["DEFAULT_MAX_EXTRAPOLATION", "TfBuffer", "compose_poses", "invert_poses"]
+__all__ = ["DEFAULT_MAX_EXTRAPOLATION", "TfBuffer", "compose_poses", "invert_poses",
+           "thin_stamps"]
 
 #: Seconds a lookup may reach beyond an edge's first or last sample.
 DEFAULT_MAX_EXTRAPOLATION = 0.5
@@ -194,6 +195,28 @@ class TfBuffer:
             total = step if total is None else compose_poses(total, step)
         return np.zeros((s.size, 3)) if total is None else total
 
+    def track(self, parent: str, child: str, max_rate: float = 20.0
+              ) -> tuple[FloatArray, FloatArray]:
+        """The pose stream of ``child`` in ``parent`` at the rate its transforms came in.
+
+        Stamps are the samples of the last dynamic edge of the chain (the robot's own
+        ``odom -> base_link``, typically), thinned to at most ``max_rate`` per second;
+        stamps where the chain is unknown are left out.
+
+        Returns:
+            ``(stamps (N,), poses (N, 3))``.
+        """
+        path = self._path(clean_frame(parent), clean_frame(child))
+        dynamic = [] if path is None else [
+            (a, b) if fwd else (b, a) for a, b, fwd in path
+            if not self._edges[(a, b) if fwd else (b, a)].static]
+        if not dynamic:
+            return np.zeros(0), np.zeros((0, 3))
+        stamps = thin_stamps(self._edges[dynamic[-1]].arrays()[0], max_rate)
+        poses = self.lookup_many(parent, child, stamps)
+        ok = np.isfinite(poses).all(axis=1)
+        return stamps[ok], poses[ok]
+
     def lookup(self, parent: str, child: str, stamp: float) -> Pose2 | None:
         """The pose of ``child`` in ``parent`` at ``stamp``, or ``None`` when unknown."""
         row = self.lookup_many(parent, child, [stamp])[0]
@@ -209,3 +232,13 @@ class TfBuffer:
             out.extend(StampedTransform(p, c, float(ti), Pose2(*map(float, vi)))
                        for ti, vi in zip(t, v, strict=True))
         return out
+
+
+def thin_stamps(stamps: FloatArray, max_rate: float) -> FloatArray:
+    """Sorted ``stamps``, the first of each ``1 / max_rate`` s slot (at most that rate)."""
+    s = np.sort(np.asarray(stamps, np.float64))
+    if max_rate <= 0 or s.size == 0:
+        return s
+    _, first = np.unique(np.floor((s - s[0]) * max_rate), return_index=True)
+    out: FloatArray = s[first]
+    return out

@@ -14,9 +14,15 @@ alignment never stalls the network.
 
 Keys (one team, see :mod:`mrgs.transport.keys`): maps, replies and keyframes on
 ``mrgs/<team>/<robot>/map``, poses on ``.../pose``, digests on ``.../digest``, repair
-requests on ``.../req``, status on ``.../status``; the queryable
-``mrgs/<team>/<robot>/map/**`` answers a late joiner's keyframe request; the liveliness
-token ``mrgs/<team>/alive/<robot>`` tells who is in the team.
+requests on ``.../req``; the queryable ``mrgs/<team>/<robot>/map/**`` answers a late
+joiner's keyframe request, the queryable ``.../status`` an observer's status query
+(:mod:`mrgs.node.status_service`: status is pulled, never pushed); the liveliness token
+``mrgs/<team>/alive/<robot>`` tells who is in the team.
+
+Traffic: poses go out at the pose source's rate within :class:`PosePolicy` (rate,
+deadband, heartbeat; :mod:`mrgs.node.poses`), digests when they can help
+(:mod:`mrgs.node.digests`), and every byte sent is metered by channel
+(:mod:`mrgs.node.traffic`).
 """
 
 from __future__ import annotations
@@ -33,10 +39,14 @@ from typing import NamedTuple
 import lz4.block
 
 from mrgs.dam import DamPolicy, MapDam
-from mrgs.errors import DataError, MrgsError, WireError
+from mrgs.errors import MrgsError
 from mrgs.geometry import Pose2
+from mrgs.node.digests import DigestKind, DigestSchedule
 from mrgs.node.fusion_worker import FusionResult, FusionWorker
-from mrgs.node.sources import SourceMap, replay
+from mrgs.node.poses import PosePolicy, PoseSender, StampedPose, TeamPoses
+from mrgs.node.sources import SourceItem, SourcePose, replay
+from mrgs.node.status_service import StatusService, status_key
+from mrgs.node.traffic import TrafficMeter
 from mrgs.status import (
     CompleteStatus,
     CompressionStatus,
@@ -59,7 +69,6 @@ log = logging.getLogger(__name__)
 
 MODES = ("distributed", "mapper", "central")
 
-_STATUS_QOS = QoS(reliable=True, congestion=Congestion.DROP, priority=Priority.DATA_LOW)
 _POSE_QOS = QoS(reliable=False, congestion=Congestion.DROP, priority=Priority.INTERACTIVE_LOW,
                 express=True)
 _CTRL_QOS = QoS(reliable=True, congestion=Congestion.BLOCK, priority=Priority.DATA_HIGH,
@@ -83,7 +92,9 @@ class NodeConfig:
     stream: StreamConfig = field(default_factory=StreamConfig)
     status_interval: float = 2.0
     write_interval: float = 1.0
-    pose_interval: float = 0.5
+    poses: PosePolicy = field(default_factory=PosePolicy)
+    digest_quiet: float = 2.0
+    digest_rare: float = 60.0
     join_timeout: float = 3.0
     track_growth: float = 1.25
     keep_acceptance: float = 0.94
@@ -93,7 +104,7 @@ class _Event(NamedTuple):
     kind: str            # "sample", "local", "join", "leave", "done", "reply"
     key: str
     payload: bytes = b""
-    item: SourceMap | None = None
+    item: SourceItem | None = None
 
 
 class RobotNode:
@@ -106,7 +117,7 @@ class RobotNode:
     """
 
     def __init__(self, cfg: NodeConfig, transport: Transport,
-                 source: Iterable[SourceMap] | None = None) -> None:
+                 source: Iterable[SourceItem] | None = None) -> None:
         if cfg.mode not in MODES:
             raise MrgsError(f"unknown mode {cfg.mode!r}: {', '.join(MODES)}")
         self.cfg = cfg
@@ -140,6 +151,12 @@ class RobotNode:
         self._unwritten: FusionResult | None = None
         self._written: dict[str, int] = {}
         self._handles: list[Handle] = []
+        self.meter = TrafficMeter()
+        self.pose_sender = PoseSender(cfg.poses)
+        self.team_poses = TeamPoses()
+        self.digests = DigestSchedule(cfg.digest_quiet, cfg.digest_rare)
+        self._transforms: dict[str, Pose2] = {}
+        self._poses_written = -1
         self.worker: FusionWorker | None = None
         #: Called on the fusion thread with each new result and every placed robot's
         #: pose in the complete map (for example to publish them to ROS 2).
@@ -177,8 +194,10 @@ class RobotNode:
         self._handles += [
             t.declare_token(f"{p}/alive/{self.cfg.robot_id}"),
             t.subscribe_liveliness(f"{p}/alive/*", self._on_join, self._on_leave),
-            t.subscribe(f"{p}/*/status", self._on_status),
         ]
+        service = StatusService(t, status_key(p, self.cfg.robot_id), self._status_message,
+                                self.meter.count).start()
+        self._handles.append(service)
         if self.publisher is not None:
             self._handles.append(t.subscribe(f"{p}/*/req", self._on_sample))
         if self.fuses:
@@ -195,7 +214,7 @@ class RobotNode:
             replayer.start()
         deadline = None if duration is None else time.monotonic() + duration
         next_status = 0.0
-        next_pose = 0.0
+        next_poses = 0.0
         try:
             while not self.stop_event.is_set():
                 if deadline is not None and time.monotonic() >= deadline:
@@ -205,17 +224,12 @@ class RobotNode:
                     self._handle(ev)
                 now = time.monotonic()
                 if self.publisher is not None:
-                    with self._team_lock:
-                        digests = self.publisher.tick(now)
-                    self._send_all(digests, f"{self._me}/digest", _CTRL_QOS)
-                    if self._pose is not None and now >= next_pose:
-                        next_pose = now + self.cfg.pose_interval
-                        with self._team_lock:
-                            msg = self.publisher.pose_message(self._pose, time.time())
-                        self._send(msg, f"{self._me}/pose", _POSE_QOS)
+                    self._send_control(now)
                 self._write_outputs()
-                if now >= next_status:
+                poses_moved = self.team_poses.version != self._poses_written
+                if now >= next_status or (poses_moved and now >= next_poses):
                     next_status = now + self.cfg.status_interval
+                    next_poses = now + 1.0 / max(self.cfg.poses.rate, 0.2)
                     self._report()
         finally:
             self.stop_event.set()
@@ -242,7 +256,11 @@ class RobotNode:
         assert self.source is not None
         try:
             for item in replay(self.source, self.cfg.speed, self.stop_event):
-                self.inbox.put(_Event("local", "", item=item))
+                if isinstance(item, SourcePose) and self.cfg.speed > 0:
+                    # A replayed pose happens now, on this robot's clock (see poses).
+                    self.inbox.put(_Event("local", "", item=SourcePose(time.time(), item.pose)))
+                else:
+                    self.inbox.put(_Event("local", "", item=item))
         except MrgsError as exc:
             log.error("source failed: %s", exc)
         finally:
@@ -252,20 +270,6 @@ class RobotNode:
         if sample.key.startswith(self._me + "/"):
             return  # our own publication, echoed by a wildcard subscription
         self.inbox.put(_Event("sample", sample.key, sample.payload))
-
-    def _on_status(self, sample: Sample) -> None:
-        robot = sample.key.split("/")[-2]
-        if robot == self.cfg.robot_id:
-            return
-        try:
-            self.endpoint.open(sample.payload)
-            st = RobotStatus.from_json(self._status_body(sample.payload))
-            with self._lock:
-                self._peer_modes[robot] = st.mode
-                self._last_seen[robot] = time.time()
-        except (WireError, DataError):
-            with self._lock:
-                self._rejected_local["bad_status"] += 1
 
     def _on_join(self, key: str) -> None:
         self.inbox.put(_Event("join", key))
@@ -277,6 +281,8 @@ class RobotNode:
         """A teammate's keyframe / repair request, answered with our messages."""
         with self._team_lock:
             replies = self.team.receive(query.payload, time.monotonic())
+        for r in replies:
+            self.meter.count(r)
         # Zenoh only takes replies on keys that match the query (``.../map/sync``).
         key = query.key_expr if "*" not in query.key_expr else f"{self._me}/map/sync"
         return [(key, r) for r in replies]
@@ -301,7 +307,11 @@ class RobotNode:
                     self._publish_map(out.grid, out.stamp, out.pose)
             self._source_done = True
 
-    def _local(self, item: SourceMap) -> None:
+    def _local(self, item: SourceItem) -> None:
+        if isinstance(item, SourcePose):
+            self._pose = item.pose
+            self.pose_sender.update(item.pose, item.stamp)
+            return
         if item.pose is not None:
             self._pose = item.pose
         out = self.dam.offer(item.grid, item.pose, item.stamp)
@@ -318,6 +328,7 @@ class RobotNode:
             current = self.publisher.current
             version = self.publisher.version
         sent = self._send_all(msgs, f"{self._me}/map", QoS())
+        self.digests.changed(time.monotonic())
         now = time.time()
         with self._lock:
             self._published[str(version)] = now
@@ -334,6 +345,11 @@ class RobotNode:
             self._last_seen[robot] = time.time()
         with self._team_lock:
             out = self.team.receive(payload, time.monotonic())
+            rx = self.team.receivers.get(robot)
+            pose = None if rx is None else (rx.pose, rx.pose_stamp)
+        if (pose is not None and pose[0] is not None and peek_kind(payload)[0] == Kind.POSE
+                and self.team_poses.received(robot, pose[0], pose[1], time.time())):
+            self._refresh_poses()
         for data in out:
             kind = peek_kind(data)[0]
             if kind == Kind.REQUEST:
@@ -360,7 +376,13 @@ class RobotNode:
         with self._lock:
             self._alive[robot] = True
             self._last_seen[robot] = time.time()
-        if robot == self.cfg.robot_id or not self.fuses:
+        if robot == self.cfg.robot_id:
+            return
+        with self._team_lock:
+            has_map = self.publisher is not None and self.publisher.current is not None
+        if has_map:
+            self.digests.joined(time.monotonic())
+        if not self.fuses:
             return
         threading.Thread(target=self._pull, args=(robot,), daemon=True,
                          name=f"mrgs-pull-{robot}").start()
@@ -382,6 +404,7 @@ class RobotNode:
                               RequestMode.KEYFRAME, 0, _NO_HASH)
         with self._team_lock:
             payload = self.endpoint.seal(0, time.time(), req)
+        self.meter.count(payload)
         try:
             replies = self.transport.get(f"{self._prefix}/{robot}/map/sync", payload,
                                          timeout=self.cfg.join_timeout)
@@ -399,15 +422,51 @@ class RobotNode:
         except MrgsError as exc:
             log.warning("publish on %s failed: %s", key, exc)
             return 0
+        self.meter.count(data)
         return len(data)
+
+    def _send_control(self, now: float) -> None:
+        """This robot's pose and digest when they are due (see the module docstring)."""
+        assert self.publisher is not None
+        pose = self.pose_sender.due(now)
+        with self._team_lock:
+            kind = self.digests.due(now, self.publisher.current is not None)
+            digest = None if kind is None else self.publisher.digest(
+                now, summary=kind is DigestKind.SUMMARY)
+            msg = None if pose is None else self.publisher.pose_message(pose.pose, pose.stamp)
+        if msg is not None:
+            self._send(msg, f"{self._me}/pose", _POSE_QOS)
+        if digest is not None:
+            self._send(digest, f"{self._me}/digest", _CTRL_QOS)
+
+    def _refresh_poses(self) -> None:
+        """Every placed robot's latest pose in the complete map (at the pose rate)."""
+        with self._lock:
+            c = self._complete
+            transforms = dict(self._transforms)
+        if c is None:
+            return
+        poses = self.team_poses.all()
+        own = self.pose_sender.latest
+        if own is not None:
+            poses[self.cfg.robot_id] = own
+        placed = TeamPoses.in_complete(transforms, poses)
+        with self._lock:
+            c.poses.update({r: pose_dict(p.pose) for r, p in placed.items()})
+            c.pose_stamps.update({r: p.stamp for r, p in placed.items()})
+
+    def team_poses_now(self) -> tuple[dict[str, Pose2], dict[str, StampedPose]]:
+        """The complete map's transforms and each robot's latest pose in its own map."""
+        with self._lock:
+            transforms = dict(self._transforms)
+        poses = self.team_poses.all()
+        own = self.pose_sender.latest
+        if own is not None:
+            poses[self.cfg.robot_id] = own
+        return transforms, poses
 
     def _send_all(self, msgs: Iterable[bytes], key: str, qos: QoS) -> int:
         return sum(self._send(m, key, qos) for m in msgs)
-
-    def _status_body(self, data: bytes) -> bytes:
-        msg = self.endpoint.open(data)
-        body = getattr(msg.body, "payload", b"")
-        return bytes(body)
 
     def _on_fusion(self, res: FusionResult) -> None:
         """Fusion thread: record the new complete map and write it out (rate-limited)."""
@@ -417,8 +476,9 @@ class RobotNode:
         for r, t in c.transforms.items():
             with self._team_lock:
                 other = self.team.get(r)
+            stream = self.team_poses.get(r)
             pose = self._pose if r == self.cfg.robot_id else (
-                None if other is None else other.pose)
+                stream.pose if stream is not None else None if other is None else other.pose)
             if pose is not None:
                 own_poses[r] = pose
                 poses[r] = pose_dict(t @ pose)
@@ -433,6 +493,7 @@ class RobotNode:
             status.version = (self._complete.version + 1) if self._complete else 1
             status.path = self._complete.path if self._complete else ""
             self._complete = status
+            self._transforms = dict(c.transforms)
             self._unwritten = res
             for r, v in included.items():
                 self._included_at.setdefault(r, {}).setdefault(str(v), res.time)
@@ -517,6 +578,9 @@ class RobotNode:
                 bytes_received=snap.bytes_received - own_echo,
                 messages_sent=snap.messages_sent, messages_received=snap.messages_received,
                 received_by_channel=_by_channel(snap.received_by_key, self.cfg.robot_id),
+                bytes_sent_by_channel=self.meter.by_channel(snap.bytes_sent),
+                overhead_bytes=self.meter.overhead,
+                pose_latency=self.team_poses.latencies(),
                 rejected=dict(rejected), peers=peers,
                 compression=CompressionStatus(**vars(self._compression)),
                 fusion=list(self._fusion_log),
@@ -528,21 +592,22 @@ class RobotNode:
             )
 
     def _report(self, final: bool = False) -> None:
+        self._poses_written = self.team_poses.version
+        self._refresh_poses()
         st = self.status()
         if self.cfg.out is not None:
             self.cfg.out.mkdir(parents=True, exist_ok=True)
             st.write(self.cfg.out / "status.json")
-        if not final:
-            from mrgs.wire.message import StatusBody
 
-            # On the wire, only what teammates and observers need now: the full history
-            # stays in status.json.
-            lean = replace(st, history=[], published={}, included_at={},
-                           fusion=st.fusion[-10:])
-            with self._team_lock:
-                data = self.endpoint.seal(st.map_version or 0, st.time,
-                                          StatusBody(lean.to_wire()))
-            self._send(data, f"{self._me}/status", _STATUS_QOS)
+    def _status_message(self) -> bytes:
+        """The signed status an observer's query gets (the full history stays on disk)."""
+        from mrgs.wire.message import StatusBody
+
+        st = self.status()
+        lean = replace(st, history=[], published={}, included_at={}, pose_latency=[],
+                       fusion=st.fusion[-10:])
+        with self._team_lock:
+            return self.endpoint.seal(st.map_version or 0, st.time, StatusBody(lean.to_wire()))
 
 
 def _version_key(epoch: int, version: int) -> int:

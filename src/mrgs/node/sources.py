@@ -1,16 +1,20 @@
 """Where a robot's local maps come from: a bag, a CARMEN log, or a live ROS 2 topic.
 
 A source is an iterable of :class:`SourceMap` — a local map as a SLAM node would publish
-it, with the robot's pose (map -> base_link) when known. :func:`replay` paces any source
-in (scaled) real time by the maps' stamps.
+it, with the robot's pose (map -> base_link) when known — interleaved in stamp order with
+:class:`SourcePose` items, the robot's pose at the rate its source has it (tf in a bag,
+every scan of a CARMEN log, ``/tf`` of a live ROS 2 robot). :func:`replay` paces any
+source in (scaled) real time by the items' stamps.
 
 Source specs (``mrgs robot --source SPEC``):
 
 * ``PATH.bag`` / ``PATH.db3`` / ``PATH.mcap`` / a rosbag2 folder, or ``bag:PATH``:
-  every ``/map`` (``--topic``) message of the bag, pose from ``/tf``;
+  every ``/map`` (``--topic``) message of the bag, pose from ``/tf`` (with the map, and
+  as a stream at the robot's tf rate, at most :data:`POSE_RATE` per second);
 * ``log:PATH`` or a CARMEN file (``.log``, ``.clf``, ``.gz``, ``.bz2``): scans through
-  the known-pose mapper, a map every ``every`` scans; with ``run=(i, n)`` only robot run
-  ``i`` of ``n`` disjoint runs of the log, in that run's own frame;
+  the known-pose mapper, a map every ``every`` scans, and every scan's pose; with
+  ``run=(i, n)`` only robot run ``i`` of ``n`` disjoint runs of the log, in that run's
+  own frame;
 * ``ros2:/topic``: a live ROS 2 topic over Zenoh (:mod:`mrgs.ros2`).
 """
 
@@ -27,10 +31,13 @@ from mrgs.errors import ConfigError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 
-__all__ = ["SourceMap", "SourceSpec", "load_source", "parse_source", "replay"]
+__all__ = ["POSE_RATE", "SourceItem", "SourceMap", "SourcePose", "SourceSpec", "load_source",
+           "merge_poses", "parse_source", "replay"]
 
 _BAG_SUFFIXES = {".bag", ".db3", ".mcap"}
 _LOG_SUFFIXES = {".log", ".clf", ".gz", ".bz2", ".carmen"}
+#: Most poses per second a recorded source yields (the node sends far fewer).
+POSE_RATE = 20.0
 
 
 class SourceMap(NamedTuple):
@@ -39,6 +46,16 @@ class SourceMap(NamedTuple):
     stamp: float
     grid: OccupancyGrid
     pose: Pose2 | None
+
+
+class SourcePose(NamedTuple):
+    """The robot's pose (map -> base_link) at ``stamp``, between maps."""
+
+    stamp: float
+    pose: Pose2
+
+
+SourceItem = SourceMap | SourcePose
 
 
 @dataclass(frozen=True)
@@ -84,22 +101,46 @@ def parse_source(spec: str, topic: str = "/map", every: int = 25,
     return SourceSpec(kind, target, topic, every, run, resolution)
 
 
-def load_source(spec: SourceSpec, frame_id: str = "map") -> Iterable[SourceMap]:
-    """The maps of a bag or log source, in order.
+def load_source(spec: SourceSpec, frame_id: str = "map", robot_frame: str = "base_link"
+                ) -> Iterable[SourceItem]:
+    """The maps of a bag or log source, and the robot's poses between them, in order.
 
     Raises:
         ConfigError: A ``ros2`` spec (open it with :mod:`mrgs.ros2`).
     """
     if spec.kind == "bag":
-        from mrgs.io.bag import read_maps
+        from mrgs.io.bag import read_maps, read_tf
 
-        return [SourceMap(m.stamp, m.grid, m.pose) for m in read_maps(spec.target, spec.topic)]
+        maps = [SourceMap(m.stamp, m.grid, m.pose) for m in read_maps(spec.target, spec.topic)]
+        if not maps:
+            return maps
+        stamps, poses = read_tf(spec.target).track(maps[0].grid.frame_id or "map",
+                                                   robot_frame, POSE_RATE)
+        return list(merge_poses(maps, stamps, poses))
     if spec.kind == "log":
         return _log_maps(spec, frame_id)
     raise ConfigError(f"{spec.kind} sources are live; open them with mrgs.ros2")
 
 
-def _log_maps(spec: SourceSpec, frame_id: str) -> Iterator[SourceMap]:
+def merge_poses(maps: Iterable[SourceMap], stamps: Iterable[float],
+                poses: Iterable[Iterable[float]]) -> Iterator[SourceItem]:
+    """``maps`` with a :class:`SourcePose` per ``(stamp, (x, y, theta))``, by stamp.
+
+    Both inputs are in stamp order; a pose at a map's stamp comes before the map.
+    """
+    pending = iter(zip(stamps, poses, strict=True))
+    nxt = next(pending, None)
+    for m in maps:
+        while nxt is not None and nxt[0] <= m.stamp:
+            yield SourcePose(float(nxt[0]), Pose2(*(float(v) for v in nxt[1])))
+            nxt = next(pending, None)
+        yield m
+    while nxt is not None:
+        yield SourcePose(float(nxt[0]), Pose2(*(float(v) for v in nxt[1])))
+        nxt = next(pending, None)
+
+
+def _log_maps(spec: SourceSpec, frame_id: str) -> Iterator[SourceItem]:
     from mrgs.io.carmen import read_scans
     from mrgs.mapping import map_stream
 
@@ -108,13 +149,17 @@ def _log_maps(spec: SourceSpec, frame_id: str) -> Iterator[SourceMap]:
         from mrgs.mapping.runs import split_runs
 
         scans = split_runs(scans, spec.run[1])[spec.run[0]].scans
+    done = 0
     for update in map_stream(scans, spec.every, resolution=spec.resolution, frame_id=frame_id):
+        for i in range(done, update.n_scans - 1):  # the scans' poses before this map
+            yield SourcePose(float(scans.stamps[i]), scans.pose(i))
+        done = update.n_scans
         yield SourceMap(update.stamp, update.grid, update.pose)
 
 
-def replay(items: Iterable[SourceMap], speed: float, stop: threading.Event,
-           clock: Callable[[], float] = time.monotonic) -> Iterator[SourceMap]:
-    """Yield maps at the wall-clock times their stamps call for, ``speed`` times faster.
+def replay(items: Iterable[SourceItem], speed: float, stop: threading.Event,
+           clock: Callable[[], float] = time.monotonic) -> Iterator[SourceItem]:
+    """Yield items at the wall-clock times their stamps call for, ``speed`` times faster.
 
     ``speed <= 0`` yields as fast as the consumer takes them. Stops early when ``stop``
     is set.

@@ -1,0 +1,77 @@
+"""Bytes this robot sends, by channel, and how much of them is framing.
+
+Every message the node hands to the transport (publications, query payloads, query
+replies) goes through :meth:`TrafficMeter.count`, which files it under a channel by the
+kind the message's header names:
+
+* ``map``: keyframes and deltas of the robot's own map, as published;
+* ``pose``: pose messages;
+* ``status``: status documents (only when an observer asks for one);
+* ``digest``: digests;
+* ``repair``: repair requests and the replies (keyframes, deltas) answering them;
+* ``other``: what the transport counted that the node did not (the rest of the total).
+
+``overhead`` is the header and tag of each message (:func:`~mrgs.wire.message.frame_overhead`).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import Counter
+
+from mrgs.wire.message import Kind, frame_overhead, peek_kind
+
+__all__ = ["CHANNELS", "TrafficMeter", "channel_of"]
+
+CHANNELS = ("map", "pose", "status", "digest", "repair", "other")
+
+_BY_KIND = {Kind.KEYFRAME: "map", Kind.DELTA: "map", Kind.POSE: "pose",
+            Kind.STATUS: "status", Kind.DIGEST: "digest", Kind.REQUEST: "repair"}
+
+
+def channel_of(data: bytes) -> str:
+    """The channel of an encoded message (a reply is ``repair``; unknown is ``other``)."""
+    kind, reply = peek_kind(data)
+    if reply:
+        return "repair"
+    try:
+        return _BY_KIND.get(Kind(kind), "other")
+    except ValueError:
+        return "other"
+
+
+class TrafficMeter:
+    """Thread-safe byte counts of sent messages per channel, and their framing bytes."""
+
+    def __init__(self) -> None:
+        self._bytes: Counter[str] = Counter()
+        self._messages: Counter[str] = Counter()
+        self._overhead = 0
+        self._lock = threading.Lock()
+
+    def count(self, data: bytes) -> None:
+        """Count one message handed to the transport."""
+        channel = channel_of(data)
+        overhead = frame_overhead(data)
+        with self._lock:
+            self._bytes[channel] += len(data)
+            self._messages[channel] += 1
+            self._overhead += overhead
+
+    def by_channel(self, total: int) -> dict[str, int]:
+        """Bytes per channel; ``other`` makes them add up to the transport's ``total``."""
+        with self._lock:
+            out = {c: self._bytes.get(c, 0) for c in CHANNELS}
+        out["other"] += max(0, total - sum(out.values()))
+        return out
+
+    def messages(self) -> dict[str, int]:
+        """Messages per channel."""
+        with self._lock:
+            return {c: self._messages.get(c, 0) for c in CHANNELS}
+
+    @property
+    def overhead(self) -> int:
+        """Header and tag bytes of every message counted."""
+        with self._lock:
+            return self._overhead
