@@ -35,7 +35,9 @@ __all__ = [
     "MissionReport",
     "RobotPlan",
     "convergence",
+    "idle_rates",
     "plan_mission",
+    "pose_latencies",
     "update_latencies",
 ]
 
@@ -94,12 +96,16 @@ class MissionReport:
     latency_s: dict[str, float | None] = field(default_factory=dict)
     duration_s: float = 0.0
     reason: str = ""
+    pose_latency_s: dict[str, float | None] = field(default_factory=dict)
+    traffic: dict[str, Any] = field(default_factory=dict)
+    idle_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """The ``--json`` document."""
         return {"converged": self.converged, "robots": self.robots,
-                "latency_s": self.latency_s, "duration_s": self.duration_s,
-                "reason": self.reason}
+                "latency_s": self.latency_s, "pose_latency_s": self.pose_latency_s,
+                "traffic": self.traffic, "idle_s": self.idle_s,
+                "duration_s": self.duration_s, "reason": self.reason}
 
 
 def _sources(dataset: str, robots: int | None, every: int) -> list[tuple[str, str, tuple[int, int]
@@ -309,6 +315,42 @@ def update_latencies(statuses: dict[str, RobotStatus], plans: Sequence[RobotPlan
     return out
 
 
+def pose_latencies(statuses: dict[str, RobotStatus]) -> list[float]:
+    """Seconds from each teammate pose at its source to its arrival, over all robots."""
+    return [v for st in statuses.values() for v in st.pose_latency]
+
+
+def idle_rates(before: dict[str, RobotStatus], after: dict[str, RobotStatus]
+               ) -> dict[str, float | None]:
+    """Bytes per second each robot sent between two statuses (``None``: not both known)."""
+    out: dict[str, float | None] = {}
+    for robot, b in before.items():
+        a = after.get(robot)
+        dt = None if a is None else a.time - b.time
+        out[robot] = None if a is None or not dt or dt <= 0 else (
+            (a.bytes_sent - b.bytes_sent) / dt)
+    return out
+
+
+def _summary(values: Sequence[float]) -> dict[str, float | None]:
+    return {"p50": percentile(values, 50), "p95": percentile(values, 95),
+            "max": max(values) if values else None, "n": float(len(values))}
+
+
+def _traffic(robots: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Team totals: every channel sent against the seed's crop+LZ4 bytes of the same maps."""
+    rows = [r for r in robots.values() if r.get("reported", True)]
+    sent = sum(r["bytes_sent"] for r in rows)
+    seed = sum(r["map_bytes_seed_lz4"] for r in rows)
+    channels: dict[str, int] = {}
+    for r in rows:
+        for c, n in r["bytes_sent_by_channel"].items():
+            channels[c] = channels.get(c, 0) + n
+    return {"bytes_sent": sent, "map_bytes_seed_lz4": seed,
+            "seed_over_sent": _ratio(seed, sent), "bytes_sent_by_channel": channels,
+            "overhead_bytes": sum(r["overhead_bytes"] for r in rows)}
+
+
 def percentile(values: Sequence[float], q: float) -> float | None:
     """The q-th percentile (nearest rank), or None when empty."""
     if not values:
@@ -369,10 +411,17 @@ class Mission:
         """The latest status of every robot."""
         return read_statuses(self.cfg.out, self.plans)
 
-    def report(self, converged: bool, reason: str, duration: float) -> MissionReport:
-        """Build the report from the robots' final statuses."""
+    def report(self, converged: bool, reason: str, duration: float,
+               idle: tuple[dict[str, RobotStatus], dict[str, RobotStatus]] | None = None
+               ) -> MissionReport:
+        """Build the report from the robots' final statuses.
+
+        Args:
+            idle: Statuses at convergence and at the end of the idle time, if any.
+        """
         statuses = self.statuses()
         lat = update_latencies(statuses, self.plans)
+        rates = {} if idle is None else idle_rates(*idle)
         robots: dict[str, dict[str, Any]] = {}
         for plan in self.plans:
             st = statuses.get(plan.robot_id)
@@ -388,6 +437,9 @@ class Mission:
                 "map_bytes_raw": st.compression.raw_bytes,
                 "map_bytes_seed_lz4": st.compression.seed_bytes,
                 "map_bytes_sent": st.compression.sent_bytes,
+                "bytes_sent_by_channel": dict(st.bytes_sent_by_channel),
+                "overhead_bytes": st.overhead_bytes,
+                "idle_bytes_per_s": rates.get(plan.robot_id),
                 "saving_vs_raw": _ratio(st.compression.raw_bytes, st.compression.sent_bytes),
                 "saving_vs_seed": _ratio(st.compression.seed_bytes, st.compression.sent_bytes),
                 "fusions": st.fusions_total,
@@ -399,12 +451,14 @@ class Mission:
                 "complete_map": "" if c is None else c.path,
                 "map_version": st.map_version,
             }
-        return MissionReport(
-            converged, robots,
-            {"p50": percentile(lat, 50), "p95": percentile(lat, 95),
-             "max": max(lat) if lat else None, "n": float(len(lat))},
-            duration, reason,
-        )
+        idle_s = 0.0 if idle is None else _span(idle)
+        return MissionReport(converged, robots, _summary(lat), duration, reason,
+                             _summary(pose_latencies(statuses)), _traffic(robots), idle_s)
+
+
+def _span(idle: tuple[dict[str, RobotStatus], dict[str, RobotStatus]]) -> float:
+    spans = [idle[1][r].time - b.time for r, b in idle[0].items() if r in idle[1]]
+    return min(spans) if spans else 0.0
 
 
 def _ratio(a: int, b: int) -> float | None:

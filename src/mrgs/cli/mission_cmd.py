@@ -44,6 +44,9 @@ def register(sub: Any) -> None:
                    help="dashboard port on 127.0.0.1 (default: 8765; 0 = any free port)")
     p.add_argument("--linger", type=float, default=0.0,
                    help="keep serving the dashboard this many seconds after the mission")
+    p.add_argument("--idle", type=float, default=0.0, metavar="SECONDS",
+                   help="keep the team running this long after convergence and report "
+                        "each robot's idle bytes per second")
     p.set_defaults(func=run)
 
 
@@ -103,9 +106,10 @@ def run(args: argparse.Namespace) -> int:
                     reason = f"did not converge within {cfg.timeout:.0f} s: {reason}"
                     break
                 time.sleep(0.5)
+        idle = _idle(mission, args.idle) if converged and args.idle > 0 else None
     finally:
         mission.stop()
-    report = mission.report(converged, reason, time.monotonic() - t0)
+    report = mission.report(converged, reason, time.monotonic() - t0, idle)
     plots = write_plots(mission)
     (cfg.out / "report.json").write_text(json.dumps(report.to_dict(), indent=2))
     table = Table(title=f"mission {'converged' if converged else 'NOT converged'}"
@@ -122,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
                       f"{r['fusions_accepted']}/{r['fusions_rejected']}",
                       ",".join(r["placed"]))
     Console().print(table)
+    Console().print(traffic_table(report))
     lat = report.latency_s
     print(f"update-to-inclusion latency: p50 {_s(lat.get('p50'))}, p95 {_s(lat.get('p95'))} "
           f"over {int(lat.get('n') or 0)} updates; mission took {report.duration_s:.1f} s")
@@ -136,6 +141,42 @@ def run(args: argparse.Namespace) -> int:
             time.sleep(args.linger)
         server.stop()
     return 0 if converged else 1
+
+
+def _idle(mission: Any, seconds: float) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Statuses at convergence and ``seconds`` later (the team left running, idle)."""
+    before = mission.statuses()
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and not mission.dead():
+        time.sleep(min(0.5, max(0.0, end - time.monotonic())))
+    time.sleep(2.5)  # one more status write (every 2 s) covering the whole interval
+    return before, mission.statuses()
+
+
+def traffic_table(report: Any) -> Any:
+    """Bytes sent per channel and robot, the idle rate, and the team against the seed."""
+    from rich.table import Table
+
+    from mrgs.node.traffic import CHANNELS
+
+    t = report.traffic
+    ratio = t.get("seed_over_sent")
+    title = (f"traffic: {t.get('bytes_sent', 0):,} B sent, all channels; seed crop+LZ4 maps "
+             f"{t.get('map_bytes_seed_lz4', 0):,} B ({_x(ratio)} fewer)")
+    table = Table(title=title)
+    for col in ("robot", *CHANNELS, "framing", "idle B/s"):
+        table.add_column(col, justify="right")
+    for rid, r in report.robots.items():
+        if not r.get("reported", True):
+            continue
+        by = r.get("bytes_sent_by_channel", {})
+        idle = r.get("idle_bytes_per_s")
+        table.add_row(rid, *(f"{by.get(c, 0):,}" for c in CHANNELS),
+                      f"{r.get('overhead_bytes', 0):,}", "-" if idle is None else f"{idle:.1f}")
+    p = report.pose_latency_s
+    table.caption = (f"pose delivery: p50 {_s(p.get('p50'))}, p95 {_s(p.get('p95'))} over "
+                     f"{int(p.get('n') or 0)} poses")
+    return table
 
 
 def write_plots(mission: Any) -> list[Path]:
