@@ -27,7 +27,7 @@ def test_publish_reaches_matching_subscribers_synchronously() -> None:
     assert hub.link_bytes() == {("a", "b"): 2, ("a", "c"): 2}
     sa, sb = a.stats.snapshot(), b.stats.snapshot()
     assert sa.bytes_sent == 4 and sa.messages_sent == 2
-    assert sb.received_by_peer == {"a": 2} and sb.received_by_key == {"mrgs/t/a/map": 2}
+    assert sb.received_by_channel == {"map": 2} and sb.bytes_received == 2
 
 
 def test_closed_handle_stops_delivery_and_wildcard_publish_is_refused() -> None:
@@ -164,3 +164,23 @@ def test_a_closed_endpoint_can_rejoin_under_the_same_name() -> None:
     again.declare_token(KEYS.alive("r1"))
     assert events == ["+mrgs/t/alive/r1", "-mrgs/t/alive/r1", "+mrgs/t/alive/r1"]
     assert watcher.peers() == ["r1"]
+
+
+def test_invented_keys_do_not_grow_the_counters() -> None:
+    """Counters are per channel: 500 invented robot names and channels add no entry."""
+    hub = MemoryHub()
+    a, b = hub.connect("a"), hub.connect("b")
+    b.subscribe("mrgs/t/**", lambda s: None)
+    for i in range(500):
+        a.publish(f"mrgs/t/ghost{i}/map", b"x")
+        a.publish(f"mrgs/t/ghost{i}/chan{i}", b"y")
+    snap = b.stats.snapshot()
+    assert snap.received_by_channel == {"map": 500, "other": 500}
+    assert set(a.stats.snapshot().sent_by_channel) == {"map", "other"}
+
+
+def test_transport_backend_has_five_abstract_methods() -> None:
+    from mrgs.transport import Transport
+
+    assert sorted(Transport.__abstractmethods__) == ["_declare", "_put", "_query", "close",
+                                                     "peers"]

@@ -87,8 +87,8 @@ def test_publish_subscribe_large_block_message(pair: tuple[ZenohTransport, Zenoh
 
     assert eventually(drained_big)
     snap = b.stats.snapshot()
-    assert snap.received_by_peer["a"] >= len(big) + 5
-    assert a.stats.snapshot().sent_by_key[KEYS.map("a")] >= len(big) + 5
+    assert snap.received_by_channel["map"] >= len(big) + 5
+    assert a.stats.snapshot().sent_by_channel["map"] >= len(big) + 5
     assert a.session_id in b.peers()
 
 

@@ -29,24 +29,29 @@ from enum import Enum, IntEnum
 from types import TracebackType
 from typing import NamedTuple, Protocol, Self
 
-from mrgs.transport.keys import robot_of
-
 __all__ = [
+    "COUNTED_CHANNELS",
     "MAP_QOS",
     "POSE_QOS",
     "Congestion",
+    "Declaration",
     "Handle",
     "LivelinessCallback",
+    "LivelinessWatch",
     "Priority",
     "QoS",
     "Query",
     "QueryHandler",
+    "Queryable",
     "Reply",
     "Sample",
     "SampleCallback",
+    "Subscriber",
+    "Token",
     "TrafficSnapshot",
     "TrafficStats",
     "Transport",
+    "channel_of",
     "collect_answers",
     "safe_call",
 ]
@@ -155,20 +160,37 @@ def collect_answers(handler: QueryHandler, query: Query, out: list[tuple[str, by
     out.extend(handler(query))
 
 
+#: Channels counted on their own; anything else is counted as ``"other"``, so a sender
+#: that invents keys cannot grow the counters.
+COUNTED_CHANNELS = ("map", "pose", "digest", "req", "status", "alive", "sync")
+
+
+def channel_of(key: str) -> str:
+    """The counted channel of a key: one of :data:`COUNTED_CHANNELS`, or ``"other"``.
+
+    ``mrgs/<team>/<robot>/<channel>[/...]`` (a query's ``.../map/sync`` is ``sync``) and
+    ``mrgs/<team>/alive/<robot>``.
+    """
+    parts = key.split("/")
+    if len(parts) >= 4 and parts[0] == "mrgs":
+        name = "alive" if parts[2] == "alive" else parts[-1]
+        if name in COUNTED_CHANNELS:
+            return name
+    return "other"
+
+
 @dataclass(frozen=True)
 class TrafficSnapshot:
     """Byte counters of a transport at one instant.
 
-    ``*_by_key`` count payload bytes per concrete key. ``received_by_peer`` attributes
-    received bytes to the robot named in the key (see :mod:`mrgs.transport.keys`);
-    Zenoh publications go to every matching subscriber, so sent bytes cannot be
-    split per peer (the in-memory hub counts them per link, see
-    :meth:`~mrgs.transport.memory.MemoryHub.link_bytes`).
+    ``*_by_channel`` count payload bytes per channel (:func:`channel_of`): a bounded
+    table whatever keys arrive. Nothing here is per sender: the transport cannot tell a
+    teammate from a stranger (the wire layer's signatures do), so per-teammate counts
+    belong to the consumer, after verification.
     """
 
-    sent_by_key: dict[str, int] = field(default_factory=dict)
-    received_by_key: dict[str, int] = field(default_factory=dict)
-    received_by_peer: dict[str, int] = field(default_factory=dict)
+    sent_by_channel: dict[str, int] = field(default_factory=dict)
+    received_by_channel: dict[str, int] = field(default_factory=dict)
     messages_sent: int = 0
     messages_received: int = 0
     callback_errors: int = 0
@@ -176,40 +198,38 @@ class TrafficSnapshot:
     @property
     def bytes_sent(self) -> int:
         """Total payload bytes sent."""
-        return sum(self.sent_by_key.values())
+        return sum(self.sent_by_channel.values())
 
     @property
     def bytes_received(self) -> int:
         """Total payload bytes received."""
-        return sum(self.received_by_key.values())
+        return sum(self.received_by_channel.values())
 
 
 class TrafficStats:
-    """Thread-safe byte counters; :meth:`snapshot` copies them."""
+    """Thread-safe byte counters of bounded size; :meth:`snapshot` copies them."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._sent: Counter[str] = Counter()
         self._received: Counter[str] = Counter()
-        self._peer: Counter[str] = Counter()
         self._n_sent = 0
         self._n_received = 0
         self._errors = 0
 
     def count_sent(self, key: str, nbytes: int) -> None:
         """Count one outgoing message of ``nbytes`` on ``key``."""
+        channel = channel_of(key)
         with self._lock:
-            self._sent[key] += nbytes
+            self._sent[channel] += nbytes
             self._n_sent += 1
 
     def count_received(self, key: str, nbytes: int) -> None:
         """Count one incoming message of ``nbytes`` on ``key``."""
-        robot = robot_of(key)
+        channel = channel_of(key)
         with self._lock:
-            self._received[key] += nbytes
+            self._received[channel] += nbytes
             self._n_received += 1
-            if robot is not None:
-                self._peer[robot] += nbytes
 
     def count_callback_error(self) -> None:
         """Count one exception raised by a consumer callback."""
@@ -219,28 +239,107 @@ class TrafficStats:
     def snapshot(self) -> TrafficSnapshot:
         """A consistent copy of every counter."""
         with self._lock:
-            return TrafficSnapshot(
-                dict(self._sent), dict(self._received), dict(self._peer),
-                self._n_sent, self._n_received, self._errors,
-            )
+            return TrafficSnapshot(dict(self._sent), dict(self._received),
+                                   self._n_sent, self._n_received, self._errors)
+
+
+@dataclass(frozen=True)
+class Subscriber:
+    """Declare: call ``callback`` with every publication matching ``key_expr``."""
+
+    key_expr: str
+    callback: SampleCallback
+
+
+@dataclass(frozen=True)
+class Queryable:
+    """Declare: answer :meth:`Transport.get` calls matching ``key_expr``.
+
+    The handler returns ``(key, payload)`` pairs; each key must match the query.
+    """
+
+    key_expr: str
+    handler: Callable[[Query], list[tuple[str, bytes]]]
+
+
+@dataclass(frozen=True)
+class Token:
+    """Declare a liveliness token ``key`` that lives as long as the handle and session."""
+
+    key: str
+
+
+@dataclass(frozen=True)
+class LivelinessWatch:
+    """Declare: report tokens matching ``key_expr`` appearing and vanishing.
+
+    A token vanishes when undeclared, when its session closes, or when its peer stops
+    answering for the configured lease (a crash or a partition). With ``history`` the
+    tokens already alive are reported as joins at once.
+    """
+
+    key_expr: str
+    on_join: LivelinessCallback
+    on_leave: LivelinessCallback
+    history: bool = True
+
+
+Declaration = Subscriber | Queryable | Token | LivelinessWatch
 
 
 class Transport(ABC):
     """One robot's connection to its team.
 
-    Use it as a context manager or call :meth:`close`. Key expressions follow
-    Zenoh syntax (``*`` one chunk, ``**`` any number of chunks).
+    A backend implements five methods: :meth:`_put`, :meth:`_query`, :meth:`_declare`
+    (one method for every kind of :data:`Declaration`), :meth:`peers` and :meth:`close`.
+    Everything else (the convenience methods, byte counting, shielding the transport
+    from consumer exceptions) lives here once, as an HTTP client's does above its one
+    transport method. Use it as a context manager or call :meth:`close`. Key
+    expressions follow Zenoh syntax (``*`` one chunk, ``**`` any number of chunks).
+
+    Args:
+        session_id: A unique id of this session (Zenoh id, or the hub name).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, session_id: str) -> None:
+        self.session_id = session_id
         self.stats = TrafficStats()
 
-    @property
-    @abstractmethod
-    def session_id(self) -> str:
-        """A unique id of this session (Zenoh id, or the hub name)."""
+    # ------------------------------------------------------------------ backend
 
     @abstractmethod
+    def _put(self, key: str, payload: bytes, qos: QoS) -> None:
+        """Send ``payload`` on the concrete ``key`` (may block with ``Congestion.BLOCK``).
+
+        Raises:
+            TransportError: the transport is closed or the key is invalid.
+        """
+
+    @abstractmethod
+    def _query(self, key_expr: str, payload: bytes, timeout: float) -> list[Reply]:
+        """Ask every matching queryable; the replies until all answered or ``timeout``."""
+
+    @abstractmethod
+    def _declare(self, decl: Declaration) -> Handle:
+        """Declare a subscriber, queryable, token or liveliness watch.
+
+        Callbacks reached through the public methods are already counted and shielded:
+        the backend just calls them.
+
+        Raises:
+            TransportError: the transport is closed or the declaration is refused.
+        """
+
+    @abstractmethod
+    def peers(self) -> list[str]:
+        """Session ids of the peers this transport is directly connected to."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Undeclare everything and leave the network; idempotent."""
+
+    # ------------------------------------------------------------------ public
+
     def publish(self, key: str, payload: bytes, *, qos: QoS | None = None) -> None:
         """Send ``payload`` to every subscriber of a key expression matching ``key``.
 
@@ -249,27 +348,48 @@ class Transport(ABC):
         Raises:
             TransportError: the transport is closed or the key is invalid.
         """
+        self._put(key, bytes(payload), qos or QoS())
+        self.stats.count_sent(key, len(payload))
 
-    @abstractmethod
+    def get(self, key_expr: str, payload: bytes = b"", *, timeout: float = 2.0) -> list[Reply]:
+        """Ask every matching queryable; collect replies until all answered or ``timeout``."""
+        replies = self._query(key_expr, bytes(payload), timeout)
+        if payload:
+            self.stats.count_sent(key_expr, len(payload))
+        for r in replies:
+            self.stats.count_received(r.key, len(r.payload))
+        return replies
+
     def subscribe(self, key_expr: str, callback: SampleCallback) -> Handle:
         """Call ``callback(sample)`` for every publication matching ``key_expr``."""
+        stats = self.stats
 
-    @abstractmethod
+        def counted(sample: Sample) -> None:
+            stats.count_received(sample.key, len(sample.payload))
+            safe_call(stats, "subscriber", callback, sample)
+
+        return self._declare(Subscriber(key_expr, counted))
+
     def declare_queryable(self, key_expr: str, handler: QueryHandler) -> Handle:
         """Answer :meth:`get` calls matching ``key_expr`` with ``handler(query)``.
 
         The handler returns ``(key, payload)`` pairs; each key must match the query.
         """
+        stats = self.stats
 
-    @abstractmethod
-    def get(self, key_expr: str, payload: bytes = b"", *, timeout: float = 2.0) -> list[Reply]:
-        """Ask every matching queryable; collect replies until all answered or ``timeout``."""
+        def shielded(query: Query) -> list[tuple[str, bytes]]:
+            answers: list[tuple[str, bytes]] = []
+            safe_call(stats, "queryable", collect_answers, handler, query, answers)
+            for key, data in answers:
+                stats.count_sent(key, len(data))
+            return answers
 
-    @abstractmethod
+        return self._declare(Queryable(key_expr, shielded))
+
     def declare_token(self, key: str) -> Handle:
         """Declare a liveliness token that lives as long as the handle and the session."""
+        return self._declare(Token(key))
 
-    @abstractmethod
     def subscribe_liveliness(
         self,
         key_expr: str,
@@ -280,18 +400,17 @@ class Transport(ABC):
     ) -> Handle:
         """Report tokens matching ``key_expr`` appearing (``on_join(key)``) and vanishing.
 
-        A token vanishes when undeclared, when its session closes, or when its peer
-        stops answering for the configured lease (a crash or a partition).
-        With ``history`` the tokens already alive are reported as joins at once.
+        See :class:`LivelinessWatch`.
         """
+        stats = self.stats
 
-    @abstractmethod
-    def peers(self) -> list[str]:
-        """Session ids of the peers this transport is directly connected to."""
+        def joined(key: str) -> None:
+            safe_call(stats, "liveliness", on_join, key)
 
-    @abstractmethod
-    def close(self) -> None:
-        """Undeclare everything and leave the network; idempotent."""
+        def left(key: str) -> None:
+            safe_call(stats, "liveliness", on_leave, key)
+
+        return self._declare(LivelinessWatch(key_expr, joined, left, history))
 
     def __enter__(self) -> Self:
         return self

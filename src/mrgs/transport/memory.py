@@ -23,17 +23,18 @@ from dataclasses import dataclass, field
 
 from mrgs.errors import ConfigError, TransportError
 from mrgs.transport.base import (
+    Declaration,
     Handle,
     LivelinessCallback,
+    LivelinessWatch,
     QoS,
     Query,
-    QueryHandler,
+    Queryable,
     Reply,
     Sample,
-    SampleCallback,
+    Subscriber,
+    Token,
     Transport,
-    collect_answers,
-    safe_call,
 )
 
 __all__ = ["MemoryHub", "MemoryTransport", "key_matches"]
@@ -187,9 +188,8 @@ class MemoryHub:
                 self._links[(src.name, d.owner.name)] += len(payload)
         sample = Sample(key, payload)
         for d in targets:
-            d.owner.stats.count_received(key, len(payload))
             assert callable(d.callback)
-            safe_call(d.owner.stats, "subscriber", d.callback, sample)
+            d.callback(sample)
 
     def _get(self, src: MemoryTransport, key_expr: str, payload: bytes) -> list[Reply]:
         with self._lock:
@@ -201,18 +201,13 @@ class MemoryHub:
         replies: list[Reply] = []
         for d in queryables:
             assert callable(d.callback)
-            answers: list[tuple[str, bytes]] = []
-            safe_call(d.owner.stats, "queryable", collect_answers, d.callback,
-                      Query(key_expr, payload), answers)
-            for key, data in answers:
+            for key, data in d.callback(Query(key_expr, payload)):
                 if not key_matches(key_expr, key):
                     continue
-                d.owner.stats.count_sent(key, len(data))
                 with self._lock:
                     if not self._delivers(d.owner.name, src.name):
                         continue
                     self._links[(d.owner.name, src.name)] += len(data)
-                src.stats.count_received(key, len(data))
                 replies.append(Reply(key, data))
         return replies
 
@@ -231,8 +226,8 @@ class MemoryHub:
             events += [(watch.owner, state.on_join, k) for k in sorted(visible - state.seen)]
             events += [(watch.owner, state.on_leave, k) for k in sorted(state.seen - visible)]
             state.seen = visible
-        for owner, callback, key in events:
-            safe_call(owner.stats, "liveliness", callback, key)
+        for _owner, callback, key in events:
+            callback(key)
 
     def _close(self, transport: MemoryTransport) -> None:
         with self._lock:
@@ -264,60 +259,39 @@ class MemoryTransport(Transport):
     """One endpoint of a :class:`MemoryHub`; create it with :meth:`MemoryHub.connect`."""
 
     def __init__(self, hub: MemoryHub, name: str) -> None:
-        super().__init__()
+        super().__init__(name)
         self.hub = hub
         self.name = name
         self.closed = False
-
-    @property
-    def session_id(self) -> str:
-        """The endpoint's name."""
-        return self.name
 
     def _check_open(self) -> None:
         if self.closed:
             raise TransportError(f"memory transport {self.name!r} is closed")
 
-    def publish(self, key: str, payload: bytes, *, qos: QoS | None = None) -> None:
+    def _put(self, key: str, payload: bytes, qos: QoS) -> None:
         """Deliver ``payload`` synchronously to every reachable matching subscriber."""
         self._check_open()
         if "*" in key:
             raise TransportError(f"cannot publish on key expression {key!r}: give a concrete key")
-        self.stats.count_sent(key, len(payload))
-        self.hub._publish(self, key, bytes(payload))
+        self.hub._publish(self, key, payload)
 
-    def subscribe(self, key_expr: str, callback: SampleCallback) -> Handle:
-        """Subscribe ``callback`` to ``key_expr``."""
-        return self.hub._declare(_Decl(self, key_expr, "sub", callback, self.hub))
-
-    def declare_queryable(self, key_expr: str, handler: QueryHandler) -> Handle:
-        """Answer queries intersecting ``key_expr``."""
-        return self.hub._declare(_Decl(self, key_expr, "queryable", handler, self.hub))
-
-    def get(self, key_expr: str, payload: bytes = b"", *, timeout: float = 2.0) -> list[Reply]:
+    def _query(self, key_expr: str, payload: bytes, timeout: float) -> list[Reply]:
         """Query every reachable queryable synchronously (``timeout`` is not needed)."""
         self._check_open()
-        if payload:
-            self.stats.count_sent(key_expr, len(payload))
-        return self.hub._get(self, key_expr, bytes(payload))
+        return self.hub._get(self, key_expr, payload)
 
-    def declare_token(self, key: str) -> Handle:
-        """Declare a liveliness token on ``key``."""
-        return self.hub._declare(_Decl(self, key, "token", None, self.hub))
-
-    def subscribe_liveliness(
-        self,
-        key_expr: str,
-        on_join: LivelinessCallback,
-        on_leave: LivelinessCallback,
-        *,
-        history: bool = True,
-    ) -> Handle:
-        """Watch tokens matching ``key_expr``; see :meth:`Transport.subscribe_liveliness`."""
-        state = _LivelinessWatch(on_join, on_leave)
-        return self.hub._declare(
-            _Decl(self, key_expr, "liveliness", history, self.hub, extra=state)
-        )
+    def _declare(self, decl: Declaration) -> Handle:
+        hub = self.hub
+        if isinstance(decl, Subscriber):
+            return hub._declare(_Decl(self, decl.key_expr, "sub", decl.callback, hub))
+        if isinstance(decl, Queryable):
+            return hub._declare(_Decl(self, decl.key_expr, "queryable", decl.handler, hub))
+        if isinstance(decl, Token):
+            return hub._declare(_Decl(self, decl.key, "token", None, hub))
+        assert isinstance(decl, LivelinessWatch)
+        state = _LivelinessWatch(decl.on_join, decl.on_leave)
+        return hub._declare(_Decl(self, decl.key_expr, "liveliness", decl.history, hub,
+                                  extra=state))
 
     def peers(self) -> list[str]:
         """Names of the other endpoints currently reachable."""

@@ -18,17 +18,16 @@ from typing import Any
 from mrgs.errors import TransportError
 from mrgs.transport.base import (
     Congestion,
+    Declaration,
     Handle,
-    LivelinessCallback,
     QoS,
     Query,
-    QueryHandler,
+    Queryable,
     Reply,
     Sample,
-    SampleCallback,
+    Subscriber,
+    Token,
     Transport,
-    collect_answers,
-    safe_call,
 )
 from mrgs.transport.zenoh_config import ZenohOptions, build_config
 
@@ -70,7 +69,6 @@ class ZenohTransport(Transport):
     """
 
     def __init__(self, options: ZenohOptions | None = None) -> None:
-        super().__init__()
         import zenoh
 
         self._z = zenoh
@@ -81,16 +79,12 @@ class ZenohTransport(Transport):
         except zenoh.ZError as exc:
             where = ", ".join((*self.options.listen, *self.options.connect)) or "defaults"
             raise TransportError(f"cannot open zenoh session ({where}): {exc}") from exc
-        self._zid = str(self._session.zid())
+        super().__init__(str(self._session.zid()))
+        self._zid = self.session_id
         self._lock = threading.Lock()
         self._publishers: dict[tuple[str, QoS], Any] = {}
         self._handles: set[_ZenohHandle] = set()
         self._closed = False
-
-    @property
-    def session_id(self) -> str:
-        """The Zenoh id of the session."""
-        return self._zid
 
     def _check_open(self) -> None:
         if self._closed:
@@ -128,58 +122,44 @@ class ZenohTransport(Transport):
                 self._publishers[(key, qos)] = publisher
             return publisher
 
-    def publish(self, key: str, payload: bytes, *, qos: QoS | None = None) -> None:
-        """Publish ``payload`` on the concrete ``key`` (see :meth:`Transport.publish`)."""
-        publisher = self._publisher(key, qos or QoS())
+    def _put(self, key: str, payload: bytes, qos: QoS) -> None:
+        publisher = self._publisher(key, qos)
         try:
-            publisher.put(bytes(payload))
+            publisher.put(payload)
         except self._z.ZError as exc:
             raise TransportError(f"cannot publish on {key!r}: {exc}") from exc
-        self.stats.count_sent(key, len(payload))
 
-    def subscribe(self, key_expr: str, callback: SampleCallback) -> Handle:
-        """Call ``callback(Sample)`` on a Zenoh thread for every matching publication."""
+    def _declare(self, decl: Declaration) -> Handle:
         self._check_open()
-        stats = self.stats
+        try:
+            return self._register(self._entity(decl))
+        except self._z.ZError as exc:
+            raise TransportError(f"cannot declare {decl!r}: {exc}") from exc
 
-        def on_sample(sample: Any) -> None:
+    def _entity(self, decl: Declaration) -> Any:
+        s = self._session
+        if isinstance(decl, Subscriber):
+            callback = decl.callback
+
+            def on_sample(sample: Any) -> None:
+                callback(Sample(str(sample.key_expr), sample.payload.to_bytes()))
+
+            return s.declare_subscriber(decl.key_expr, on_sample)
+        if isinstance(decl, Queryable):
+            return s.declare_queryable(decl.key_expr, _on_query(decl), complete=False)
+        if isinstance(decl, Token):
+            return s.liveliness().declare_token(decl.key)
+        put_kind = self._z.SampleKind.PUT
+        watch = decl
+
+        def on_token(sample: Any) -> None:
             key = str(sample.key_expr)
-            payload = sample.payload.to_bytes()
-            stats.count_received(key, len(payload))
-            safe_call(stats, "subscriber", callback, Sample(key, payload))
+            (watch.on_join if sample.kind == put_kind else watch.on_leave)(key)
 
-        try:
-            return self._register(self._session.declare_subscriber(key_expr, on_sample))
-        except self._z.ZError as exc:
-            raise TransportError(f"cannot subscribe to {key_expr!r}: {exc}") from exc
+        return s.liveliness().declare_subscriber(decl.key_expr, on_token,
+                                                 history=decl.history)
 
-    def declare_queryable(self, key_expr: str, handler: QueryHandler) -> Handle:
-        """Answer queries on ``key_expr``; the handler's replies must match the query."""
-        self._check_open()
-        stats = self.stats
-
-        def on_query(zquery: Any) -> None:
-            with zquery:
-                raw = zquery.payload
-                query = Query(str(zquery.key_expr), b"" if raw is None else raw.to_bytes())
-                answers: list[tuple[str, bytes]] = []
-                safe_call(stats, "queryable", collect_answers, handler, query, answers)
-                for key, data in answers:
-                    try:
-                        zquery.reply(key, bytes(data))
-                    except Exception as exc:  # zenoh.ZError: key outside the query
-                        log.warning("queryable %s: cannot reply on %s: %s", key_expr, key, exc)
-                        continue
-                    stats.count_sent(key, len(data))
-
-        try:
-            return self._register(
-                self._session.declare_queryable(key_expr, on_query, complete=False)
-            )
-        except self._z.ZError as exc:
-            raise TransportError(f"cannot declare a queryable on {key_expr!r}: {exc}") from exc
-
-    def get(self, key_expr: str, payload: bytes = b"", *, timeout: float = 2.0) -> list[Reply]:
+    def _query(self, key_expr: str, payload: bytes, timeout: float) -> list[Reply]:
         """Query every matching queryable (no consolidation) and wait for the replies."""
         self._check_open()
         z = self._z
@@ -188,55 +168,17 @@ class ZenohTransport(Transport):
                 key_expr,
                 target=z.QueryTarget.ALL,
                 consolidation=z.ConsolidationMode.NONE,
-                payload=bytes(payload) if payload else None,
+                payload=payload or None,
                 timeout=timeout,
             )
-            if payload:
-                self.stats.count_sent(key_expr, len(payload))
             out: list[Reply] = []
             for reply in replies:
                 sample = reply.ok
-                if sample is None:
-                    continue
-                key = str(sample.key_expr)
-                data = sample.payload.to_bytes()
-                self.stats.count_received(key, len(data))
-                out.append(Reply(key, data))
+                if sample is not None:
+                    out.append(Reply(str(sample.key_expr), sample.payload.to_bytes()))
         except z.ZError as exc:
             raise TransportError(f"query {key_expr!r} failed: {exc}") from exc
         return out
-
-    def declare_token(self, key: str) -> Handle:
-        """Declare the liveliness token ``key``."""
-        self._check_open()
-        try:
-            return self._register(self._session.liveliness().declare_token(key))
-        except self._z.ZError as exc:
-            raise TransportError(f"cannot declare liveliness token {key!r}: {exc}") from exc
-
-    def subscribe_liveliness(
-        self,
-        key_expr: str,
-        on_join: LivelinessCallback,
-        on_leave: LivelinessCallback,
-        *,
-        history: bool = True,
-    ) -> Handle:
-        """Watch liveliness tokens (see :meth:`Transport.subscribe_liveliness`)."""
-        self._check_open()
-        put_kind = self._z.SampleKind.PUT
-        stats = self.stats
-
-        def on_sample(sample: Any) -> None:
-            key = str(sample.key_expr)
-            callback = on_join if sample.kind == put_kind else on_leave
-            safe_call(stats, "liveliness", callback, key)
-
-        try:
-            return self._register(self._session.liveliness().declare_subscriber(
-                key_expr, on_sample, history=history))
-        except self._z.ZError as exc:
-            raise TransportError(f"cannot watch liveliness {key_expr!r}: {exc}") from exc
 
     def peers(self) -> list[str]:
         """Zenoh ids of the peers and routers this session has a transport to."""
@@ -262,3 +204,22 @@ class ZenohTransport(Transport):
             except Exception as exc:
                 log.debug("publisher undeclare: %s", exc)
         self._session.close()  # type: ignore[no-untyped-call]
+
+
+def _on_query(decl: Queryable) -> Any:
+    """The Zenoh callback of a queryable: answer with the handler's replies."""
+    handler = decl.handler
+
+    def on_query(zquery: Any) -> None:
+        with zquery:
+            raw = zquery.payload
+            answers = handler(Query(str(zquery.key_expr),
+                                    b"" if raw is None else raw.to_bytes()))
+            for key, data in answers:
+                try:
+                    zquery.reply(key, bytes(data))
+                except Exception as exc:  # zenoh.ZError: key outside the query
+                    log.warning("queryable %s: cannot reply on %s: %s", decl.key_expr, key,
+                                exc)
+
+    return on_query
