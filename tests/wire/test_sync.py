@@ -171,9 +171,12 @@ def test_sender_restart_is_a_new_epoch_and_the_last_map_is_kept(
     assert team.rejected["gap"] == 1
     assert _exact(_map(team), kept)
     req = Endpoint("zulu", KEY).open(out[0])
-    assert isinstance(req.body, Request) and req.body.mode == RequestMode.KEYFRAME
-    assert req.body.target_epoch == 11
-    team.receive(pub2.handle(req, 3.1)[0], 3.1)
+    # The map held is named by version and hash; the new run never had it: a keyframe.
+    assert isinstance(req.body, Request) and req.body.mode == RequestMode.SINCE
+    assert req.body.target_epoch == 11 and req.body.have == 2
+    (reply,) = pub2.handle(req, 3.1)
+    assert _kind(reply) == Kind.KEYFRAME
+    team.receive(reply, 3.1)
     assert _exact(_map(team), grow_map(new, 2, 0, 2))
     state = team.get("alpha")
     assert state is not None and state.epoch == 11

@@ -64,19 +64,13 @@ def signed_status_decoder(key: bytes, observer_id: str = "mrgs-dashboard"
         WireError: Bad signature or a message that is not a status (``reason`` says).
         DataError: The body is not a status document.
     """
-    from mrgs.wire import Endpoint, StatusBody
+    from mrgs.wire import Endpoint
+    from mrgs.wire.team import read_status
 
     endpoint = Endpoint(observer_id, key)
 
     def decode(payload: bytes) -> RobotStatus:
-        msg = endpoint.open(payload)
-        if not isinstance(msg.body, StatusBody):
-            raise WireError(f"expected a status message, got {msg.kind.name}", "not_status")
-        st = RobotStatus.from_json(msg.body.payload)
-        if st.robot != msg.robot_id:
-            raise WireError(f"status of {st.robot!r} signed by {msg.robot_id!r}",
-                            "status_robot_mismatch")
-        return st
+        return read_status(endpoint.open(payload))
 
     return decode
 

@@ -50,6 +50,7 @@ import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -77,9 +78,12 @@ __all__ = [
     "Request",
     "RequestMode",
     "StatusBody",
+    "Verified",
     "decode_message",
+    "decode_verified",
     "encode_message",
     "map_hash",
+    "verify_message",
 ]
 
 MAGIC = b"MRGS"
@@ -605,14 +609,32 @@ def _read_request(r: _Reader, lim: Limits) -> Request:
     return Request(target, epoch, RequestMode(mode), have, hh, dv, tiles)
 
 
-def decode_message(data: bytes, key: bytes, limits: Limits = DEFAULT_LIMITS) -> Message:
-    """Parse, verify and validate one message.
+class Verified(NamedTuple):
+    """A message whose signature checked out; its body is not read yet.
 
-    The signature is checked (in constant time) before any body field is read.
+    Only :func:`verify_message` makes these: the sender's id, epoch and sequence number
+    can be trusted to come from a holder of the team key.
+    """
+
+    robot_id: str
+    epoch: int
+    seq: int
+    version: int
+    stamp: float
+    kind: Kind
+    flags: int
+    data: bytes
+    body_at: int
+    body_end: int
+
+
+def verify_message(data: bytes, key: bytes, limits: Limits = DEFAULT_LIMITS) -> Verified:
+    """Check one message's header and signature (in constant time); the body is not read.
+
+    Cheap enough for a transport callback: a HMAC over the bytes, no decompression.
 
     Raises:
-        WireError: The message is malformed, oversized, unsigned or forged; its
-            ``reason`` names the problem.
+        WireError: Malformed header, oversized, unsigned or forged (``reason`` says).
     """
     if not isinstance(data, bytes):
         data = bytes(data)
@@ -654,13 +676,23 @@ def decode_message(data: bytes, key: bytes, limits: Limits = DEFAULT_LIMITS) -> 
     if flags & ~(FLAG_REPLY | FLAG_POSE | FLAG_SAME_GRID):
         raise _bad(f"unknown flag bits {flags:#04x}")
     _finite(stamp, "stamp")
+    return Verified(robot_id, epoch, seq, map_ver, stamp, Kind(kind), flags, data, body_at, end)
+
+
+def decode_verified(v: Verified, limits: Limits = DEFAULT_LIMITS) -> Message:
+    """Read and validate the body of a :func:`verify_message` result.
+
+    Raises:
+        WireError: The body is malformed or oversized (``reason`` says).
+    """
+    kind, flags = v.kind, v.flags
     has_pose = bool(flags & FLAG_POSE)
     same_grid = bool(flags & FLAG_SAME_GRID)
     if same_grid and kind != Kind.DELTA:
         raise _bad("same-grid flag on a message kind other than delta")
     if has_pose and kind not in (Kind.KEYFRAME, Kind.DELTA):
         raise _bad("pose flag on a message kind without a pose")
-    r = _Reader(data, body_at, end)
+    r = _Reader(v.data, v.body_at, v.body_end)
     reader: dict[int, Callable[[], Body]] = {
         Kind.KEYFRAME: lambda: _read_keyframe(r, has_pose, limits),
         Kind.DELTA: lambda: _read_delta(r, has_pose, same_grid, limits),
@@ -672,4 +704,17 @@ def decode_message(data: bytes, key: bytes, limits: Limits = DEFAULT_LIMITS) -> 
     body = reader[kind]()
     if kind == Kind.POSE:
         r.done("pose")
-    return Message(robot_id, epoch, seq, map_ver, stamp, body, bool(flags & FLAG_REPLY))
+    return Message(v.robot_id, v.epoch, v.seq, v.version, v.stamp, body,
+                   bool(flags & FLAG_REPLY))
+
+
+def decode_message(data: bytes, key: bytes, limits: Limits = DEFAULT_LIMITS) -> Message:
+    """Parse, verify and validate one message.
+
+    The signature is checked (in constant time) before any body field is read.
+
+    Raises:
+        WireError: The message is malformed, oversized, unsigned or forged; its
+            ``reason`` names the problem.
+    """
+    return decode_verified(verify_message(data, key, limits), limits)

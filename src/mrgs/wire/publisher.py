@@ -43,6 +43,7 @@ from mrgs.wire.message import (
     map_hash,
 )
 from mrgs.wire.options import from_mapping
+from mrgs.wire.receiver import HeldMap
 
 __all__ = ["PREFERRED_CODECS", "MapPublisher", "StreamConfig", "default_codecs"]
 
@@ -149,6 +150,7 @@ class _State:
     history: OrderedDict[int, _Version] = field(default_factory=OrderedDict)
     replied: dict[tuple[str, int, int, int], float] = field(default_factory=dict)
     kf_bytes_per_cell: float = 0.0
+    stamp: float = 0.0
 
 
 class MapPublisher:
@@ -164,11 +166,40 @@ class MapPublisher:
         self.config = config or StreamConfig()
         self._s = _State()
         self.pose: Pose2 | None = None
+        self._resumed = False
 
     @property
     def version(self) -> int:
         """Version of the latest published map (0 before the first)."""
         return self._s.version
+
+    def held(self) -> HeldMap | None:
+        """The latest published map as teammates rebuild it (to persist it)."""
+        s = self._s
+        v = s.history.get(s.version)
+        if v is None:
+            return None
+        return HeldMap(self.endpoint.robot_id, self.endpoint.epoch, s.version, v.info,
+                       v.cells, v.hash, s.stamp, self.pose)
+
+    def resume(self, held: HeldMap) -> None:
+        """Continue the stream of an earlier run from its last map, in this run's epoch.
+
+        The version numbering and the lattice go on, so a teammate that holds that map
+        gets only what changed since (a delta from it, the map hash proving the base),
+        and the first :meth:`tick` sends a digest that lets it confirm the map at once.
+        Nothing is sent now.
+        """
+        s = self._s
+        cells = np.array(held.cells, dtype=np.int8)
+        cells.setflags(write=False)
+        s.version = s.kf_version = held.version
+        s.anchor = held.info.anchor
+        s.history.clear()
+        s.history[held.version] = _Version(held.info, cells, held.hash)
+        s.kf_stamp, s.last_sent, s.stamp = -math.inf, -math.inf, held.stamp
+        self.pose = held.pose
+        self._resumed = True
 
     @property
     def current(self) -> OccupancyGrid | None:
@@ -199,6 +230,7 @@ class MapPublisher:
         cells.setflags(write=False)
         prev = s.history.get(s.version)
         s.version += 1
+        s.stamp = stamp
         self.pose = pose if pose is not None else self.pose
         shift = None if prev is None else cell_shift(
             prev.info.origin, prev.info.resolution, grid.origin, grid.resolution)
@@ -232,7 +264,12 @@ class MapPublisher:
         """A digest when nothing was sent for ``digest_interval`` seconds."""
         cfg, s = self.config, self._s
         cur = s.history.get(s.version)
-        if cur is None or not cfg.digest_interval or now - s.last_sent < cfg.digest_interval:
+        if cur is None:
+            return []
+        if self._resumed:  # teammates learn at once that the map they hold is still ours
+            self._resumed = False
+            return [self.digest(now)]
+        if not cfg.digest_interval or now - s.last_sent < cfg.digest_interval:
             return []
         return [self.digest(now)]
 
@@ -251,7 +288,8 @@ class MapPublisher:
         """Answer a teammate's request addressed to this robot (other messages: nothing).
 
         A request from a robot holding a version still in the history (checked by
-        hash) gets the XOR delta from it; a request for listed tiles gets exactly
+        hash, whatever epoch it names: a resumed stream keeps its versions) gets the
+        XOR delta from it; a request for listed tiles gets exactly
         those tiles (plus those changed since the digest they came from); anything
         else, or anything larger than a keyframe, gets a keyframe.
         """
@@ -271,11 +309,11 @@ class MapPublisher:
         body: Keyframe | Delta
         base = s.history.get(req.have)
         same_epoch = req.target_epoch == self.endpoint.epoch
-        if not same_epoch or req.mode == RequestMode.KEYFRAME or req.have == 0:
+        if req.mode == RequestMode.KEYFRAME or req.have == 0:
             body = self._keyframe(cur)
         elif base is not None and base.hash == req.have_hash:
             body = self._smaller(self._delta(req.have, base, cur), cur)
-        elif req.mode == RequestMode.TILES and req.digest_version in s.history:
+        elif same_epoch and req.mode == RequestMode.TILES and req.digest_version in s.history:
             seen = s.history[req.digest_version]
             mask = mask_of(cur.info, req.tiles)
             if seen is not cur:

@@ -1,8 +1,14 @@
 """Receiver side: rebuilds one teammate's map, bit for bit, from its messages.
 
 :class:`MapReceiver` is a pure state machine. Every message is checked in full
-before anything changes: a rejected message (gap, stale, bad hash) leaves the
-last good map untouched, and a gap yields a repair request.
+before anything changes: a rejected message (gap, stale, bad hash, cells out of
+range) leaves the last good map untouched, and a gap yields a repair request.
+
+A teammate's new epoch (it restarted) keeps the map held as the base of the new
+stream: a digest with the same hash confirms it without any transfer, and a delta
+from its version (a restarted publisher that resumed its last map) applies to it,
+the whole-map hash deciding; otherwise the request names the map held by version and
+hash, which a resumed publisher answers with a delta.
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ from mrgs.wire.message import (
     map_hash,
 )
 
-__all__ = ["MapReceiver", "Outcome"]
+__all__ = ["HeldMap", "MapReceiver", "Outcome"]
 
 _NO_HASH = bytes(HASH_BYTES)
 
@@ -50,6 +56,35 @@ class Outcome:
     requests: list[Request] = field(default_factory=list)
 
 
+@dataclass(frozen=True)
+class HeldMap:
+    """One robot's map exactly as the wire knows it (to persist and resume a stream).
+
+    Attributes:
+        robot_id: Whose map.
+        epoch: The epoch the map was published in.
+        version: Its version in that epoch.
+        info: Metadata and lattice placement.
+        cells: The cells (read-only).
+        hash: ``map_hash(info, cells)``.
+        stamp: The map's stamp.
+        pose: The robot's last pose in it, if known.
+    """
+
+    robot_id: str
+    epoch: int
+    version: int
+    info: GridInfo
+    cells: CellArray
+    hash: bytes
+    stamp: float
+    pose: Pose2 | None = None
+
+    def intact(self) -> bool:
+        """Whether the hash matches the cells and metadata (a file read back, say)."""
+        return map_hash(self.info, self.cells) == self.hash
+
+
 class MapReceiver:
     """The latest map and pose of one remote robot.
 
@@ -62,6 +97,7 @@ class MapReceiver:
         self.robot_id = robot_id
         self.request_interval = request_interval
         self.epoch: int | None = None
+        self.map_epoch: int | None = None
         self.version = 0
         self.synced = False
         self.info: GridInfo | None = None
@@ -80,10 +116,28 @@ class MapReceiver:
         return OccupancyGrid(self.cells, self.info.resolution, self.info.origin,
                              stamp=self.stamp)
 
+    def held(self) -> HeldMap | None:
+        """The map held, as it was verified (``None`` before the first)."""
+        if self.info is None or self.cells is None or self.map_epoch is None:
+            return None
+        return HeldMap(self.robot_id, self.map_epoch, self.version, self.info, self.cells,
+                       self.hash, self.stamp, self.pose)
+
+    def restore(self, held: HeldMap) -> None:
+        """Start from a map held before (a restart): synced on its epoch and version."""
+        cells = np.array(held.cells, dtype=np.int8)
+        cells.setflags(write=False)
+        self.epoch = self.map_epoch = held.epoch
+        self.info, self.cells, self.hash = held.info, cells, held.hash
+        self.version, self.synced, self.stamp = held.version, True, held.stamp
+        self._set_pose(held.pose, held.stamp)
+
     def handle(self, msg: Message, now: float) -> Outcome:
         """Apply one verified message from this robot (replays already filtered)."""
         if self.epoch is None or msg.epoch > self.epoch:
-            self.epoch, self.version, self.synced = msg.epoch, 0, False
+            self.epoch, self.synced = msg.epoch, False  # the map held stays the base
+            if self.cells is None:
+                self.version = 0
         elif msg.epoch < self.epoch:
             return Outcome(False, "stale_epoch")
         body = msg.body
@@ -112,6 +166,7 @@ class MapReceiver:
         cells.setflags(write=False)
         self.info, self.cells, self.hash = info, cells, h
         self.version, self.synced, self.stamp = msg.version, True, msg.stamp
+        self.map_epoch = msg.epoch
         self._set_pose(pose, msg.stamp)
         self._last_request = -float("inf")
         return Outcome(True)
@@ -126,7 +181,7 @@ class MapReceiver:
     def _delta(self, msg: Message, d: Delta, now: float) -> Outcome:
         if self.synced and msg.version <= self.version:
             return Outcome(False, "stale")
-        if not self.synced or self.info is None or self.cells is None:
+        if self.info is None or self.cells is None:
             return Outcome(False, "gap", self._ask(now, RequestMode.KEYFRAME))
         if d.base != self.version:
             return Outcome(False, "gap", self._ask(now, RequestMode.SINCE))
@@ -136,11 +191,22 @@ class MapReceiver:
         cells = apply_tiles(self.info, self.cells, info, d.mask, d.tiles,
                             xor=d.mode == DeltaMode.XOR)
         if map_hash(info, cells) != d.map_hash:
-            return Outcome(False, "bad_hash", self._ask(now, RequestMode.KEYFRAME))
+            # Not synced: a new epoch's delta from a base that only shares our number.
+            reason = "bad_hash" if self.synced else "gap"
+            return Outcome(False, reason, self._ask(now, RequestMode.KEYFRAME))
+        if cells.size and (int(cells.min()) < -1 or int(cells.max()) > 100):
+            # A key holder can sign a XOR that lands outside the cell range.
+            return Outcome(False, "bad_cells", self._ask(now, RequestMode.KEYFRAME))
         return self._commit(msg, info, cells, d.map_hash, d.pose)
 
     def _digest(self, msg: Message, dg: Digest, now: float) -> Outcome:
         if self.synced and msg.version == self.version and dg.map_hash == self.hash:
+            return Outcome(True)
+        if not self.synced and self.info is not None and dg.map_hash == self.hash \
+                and dg.info == self.info:
+            # A restarted teammate still has the map held: adopt it in the new epoch.
+            self.version, self.synced, self.map_epoch = msg.version, True, msg.epoch
+            self._last_request = -float("inf")
             return Outcome(True)
         if self.synced and msg.version < self.version:
             return Outcome(False, "stale")
@@ -158,7 +224,9 @@ class MapReceiver:
         if now - self._last_request < self.request_interval or self.epoch is None:
             return []
         self._last_request = now
-        have = self.version if self.synced else 0
+        have = self.version if self.cells is not None else 0
+        if have and not self.synced:
+            mode = RequestMode.SINCE  # a new epoch: ask from the map held, by hash
         req = Request(self.robot_id, self.epoch, mode if have else RequestMode.KEYFRAME, have,
                       self.hash if have else _NO_HASH, digest_version)
         if tiles is not None and have:
