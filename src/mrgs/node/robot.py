@@ -58,7 +58,6 @@ from mrgs.status import (
 )
 from mrgs.transport import Handle, Inbox, Overflow, QoS, Query, Sample, Transport
 from mrgs.transport.base import Congestion, Priority
-from mrgs.transport.keys import parse_key
 from mrgs.tree import MergeTree
 from mrgs.wire import Endpoint, MapPublisher, StreamConfig, TeamMaps
 from mrgs.wire.message import HASH_BYTES, Kind, Request, RequestMode, peek_kind
@@ -557,10 +556,10 @@ class RobotNode:
                     last_seen=self._last_seen.get(r, 0.0),
                     map_version=None if st is None else st.version,
                     epoch=None if st is None else st.epoch,
-                    bytes_received=snap.received_by_peer.get(r, 0),
+                    bytes_received=0,  # the transport no longer counts per sender
                 )
             # Zenoh delivers our own publications to our wildcard subscriptions too.
-            own_echo = snap.received_by_peer.get(self.cfg.robot_id, 0)
+            own_echo = 0  # the transport counts per channel only (echoes included)
             rejected = Counter(self.team.rejected) + self._rejected_local
             self._history.append(SamplePoint(time.time(), snap.bytes_sent,
                                              snap.bytes_received - own_echo))
@@ -577,7 +576,7 @@ class RobotNode:
                 bytes_sent=snap.bytes_sent,
                 bytes_received=snap.bytes_received - own_echo,
                 messages_sent=snap.messages_sent, messages_received=snap.messages_received,
-                received_by_channel=_by_channel(snap.received_by_key, self.cfg.robot_id),
+                received_by_channel=dict(snap.received_by_channel),
                 bytes_sent_by_channel=self.meter.by_channel(snap.bytes_sent),
                 overhead_bytes=self.meter.overhead,
                 pose_latency=self.team_poses.latencies(),
@@ -617,13 +616,3 @@ def _version_key(epoch: int, version: int) -> int:
 
 def _version_of(key: int) -> int:
     return key & 0xFFFFFF
-
-
-def _by_channel(by_key: dict[str, int], own: str) -> dict[str, int]:
-    """Received bytes per channel of the mrgs keys, our own echoes left out."""
-    out: Counter[str] = Counter()
-    for key, n in by_key.items():
-        parts = parse_key(key)
-        if parts is not None and parts.robot != own:
-            out[parts.channel] += n
-    return dict(out)
