@@ -17,7 +17,7 @@ from mrgs.status import RobotStatus
 def test_three_robot_mission_converges(tmp_path: Path) -> None:
     report = tmp_path / "report.json"
     code = main(["mission", "--out", str(tmp_path / "m"), "--json", str(report),
-                 "--speed", "8", "--timeout", "90"])
+                 "--speed", "8", "--timeout", "90", "--idle", "8"])
     doc = json.loads(report.read_text())
     assert code == 0, doc
     assert doc["converged"] is True
@@ -27,7 +27,18 @@ def test_three_robot_mission_converges(tmp_path: Path) -> None:
         assert robot["bytes_sent"] > 0 and robot["bytes_received"] > 0
         assert Path(robot["complete_map"]).exists()
         assert robot["map_bytes_sent"] < robot["map_bytes_seed_lz4"]
+        by = robot["bytes_sent_by_channel"]
+        assert set(by) == {"map", "pose", "status", "digest", "repair", "other"}
+        assert sum(by.values()) == robot["bytes_sent"] and by["status"] == 0
+        assert by["map"] == robot["map_bytes_sent"] and by["pose"] > 0
+        # idle: pose heartbeats and a rare digest only
+        assert robot["idle_bytes_per_s"] is not None and robot["idle_bytes_per_s"] <= 50
     assert doc["latency_s"]["p95"] is not None
+    assert doc["pose_latency_s"]["n"] > 0 and doc["pose_latency_s"]["p95"] is not None
+    assert doc["traffic"]["bytes_sent"] == sum(r["bytes_sent"] for r in doc["robots"].values())
+    st = RobotStatus.read(tmp_path / "m" / "isr_small1" / "status.json")
+    assert st.complete is not None
+    assert set(st.complete.poses) == set(st.complete.pose_stamps) == set(doc["robots"])
 
 
 def test_plans_per_mode() -> None:

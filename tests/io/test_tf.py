@@ -88,3 +88,18 @@ def test_non_finite_transform() -> None:
         TfBuffer().add([T("/map", "odom", 0.0, Pose2(math.nan, 0.0, 0.0))])
     with pytest.raises(GeometryError):
         TfBuffer().add([T("map", "odom", math.inf, Pose2())])
+
+
+def test_track_follows_the_robot_edge_thinned_to_the_rate() -> None:
+    from mrgs.io.tf import thin_stamps
+
+    buf = TfBuffer()
+    buf.add([T("map", "odom", 0.0, Pose2(1.0, 0.0, 0.0))], static=True)
+    buf.add([T("odom", "base_link", k / 50, Pose2(0.1 * k / 50, 0.0, 0.0))
+             for k in range(501)])  # 10 s at 50 Hz
+    stamps, poses = buf.track("map", "base_link", max_rate=20.0)
+    assert 195 <= stamps.size <= 201
+    assert np.all(np.diff(stamps) > 0) and np.diff(stamps).max() < 2 / 20 + 1e-9
+    assert np.allclose(poses[:, 0], 1.0 + 0.1 * stamps)
+    assert buf.track("map", "nowhere")[0].size == 0
+    assert thin_stamps(np.array([0.0, 0.01, 0.2, 0.21, 0.5]), 5.0).tolist() == [0.0, 0.2, 0.5]

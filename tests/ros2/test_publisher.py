@@ -145,3 +145,36 @@ def test_robot_frame_names() -> None:
     for bad in ("", "a b", "/r", "r/x"):
         with pytest.raises(ConfigError):
             robot_frame(bad, "map")
+
+
+def test_periodic_tf_publishes_fresh_poses_with_their_own_stamps(sessions: Any) -> None:
+    from mrgs.node.poses import StampedPose
+    from mrgs.ros2.periodic import PeriodicTf
+
+    observer = sessions.connect()
+    collector = Collector()
+    sub = observer.declare_subscriber(f"0/tf/{TF_SUFFIX}", collector)
+    team = {"robot2": StampedPose(Pose2(1.0, 0.0, 0.0), 100.25)}
+    with Ros2MapPublisher(sessions.robot) as pub:
+        periodic = PeriodicTf(pub, lambda: dict(team), rate=50.0)
+        # the subscription takes a moment to reach the publisher: tick until one arrives
+        for _ in range(int(TIMEOUT / 0.1)):
+            periodic._stamps.clear()
+            periodic.tick()
+            with collector.cond:
+                if collector.cond.wait_for(lambda: bool(collector.samples), 0.1):
+                    break
+        assert periodic.tick() == []  # nothing newer: no repeated stamp for tf2
+        team["robot3"] = StampedPose(Pose2(0.0, 2.0, 0.0), 101.5)
+        team["robot2"] = StampedPose(Pose2(1.5, 0.0, 0.0), 101.0)
+        sent = periodic.tick()
+        assert [(t.child, t.stamp) for t in sent] == [("robot2/base_link", 101.0),
+                                                       ("robot3/base_link", 101.5)]
+        periodic.close()
+        store = get_typestore(Stores.ROS2_JAZZY)
+        payload, _ = collector.wait(f"0/tf/{TF_SUFFIX}", 2)[-1]
+        msg = store.deserialize_cdr(payload, "tf2_msgs/msg/TFMessage")
+        stamps = [(t.header.stamp.sec, t.header.stamp.nanosec) for t in msg.transforms]
+        assert stamps == [(101, 0), (101, 500_000_000)]
+        assert msg.transforms[1].transform.translation.y == 2.0
+    sub.undeclare()

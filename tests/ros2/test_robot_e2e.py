@@ -17,6 +17,7 @@ from typing import Any
 import pytest
 
 from mrgs.io.bag import StampedMap, read_maps, read_tf
+from mrgs.node.poses import PosePolicy
 from mrgs.node.robot import NodeConfig, RobotNode
 from mrgs.ros2.source import Ros2MapSource
 from mrgs.ros2.standin import Ros2Standin
@@ -67,7 +68,8 @@ def test_standin_drives_mapper_robot(sessions: Any,
     watch = token_watch(sessions.robot)
     for token in source.node.tokens():
         watch.wait_for(lambda k, t=token: k == t, TIMEOUT)
-    cfg = NodeConfig("robot1", "team", KEY, mode="mapper", speed=0.0, pose_interval=0.05)
+    cfg = NodeConfig("robot1", "team", KEY, mode="mapper", speed=0.0,
+                     poses=PosePolicy(rate=20.0))
     robot = RobotNode(cfg, hub.connect("robot1"), source)
     runner = threading.Thread(target=robot.run, daemon=True)
     runner.start()

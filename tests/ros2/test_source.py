@@ -181,3 +181,30 @@ def test_keyed_attachment_of_older_rmw_zenoh(sessions: Any) -> None:
         got = source.get(TIMEOUT)
         assert got is not None and got.grid.equals(want.grid)
     node.close()
+
+
+def test_live_tf_becomes_a_pose_stream(sessions: Any,
+                                       token_watch: Callable[[Any], Any]) -> None:
+    from mrgs.node.sources import SourcePose
+
+    want = bag_maps()[1]
+    standin = Ros2Standin(sessions.robot, namespace="/robot1")
+    with Ros2MapSource(sessions.connect(), "/robot1/map", "/tf", None, map_frame="map",
+                       pose_wait=TIMEOUT) as source:
+        wait_subscribed(token_watch(sessions.robot), source)
+        assert source.latest_pose() is None
+        later = [tr for tr in bag_transforms() if want.stamp <= tr.stamp <= want.stamp + 3.0]
+        standin.publish_tf(transforms_near(want.stamp) + later)
+        got: list[SourcePose] = []
+        stop = __import__("threading").Event()
+        for item in source.iterate(stop, poll=0.1, pose_period=0.05):
+            if isinstance(item, SourcePose):
+                got.append(item)
+                stop.set()
+        (pose,) = got
+        newest = max(tr.stamp for tr in later if tr.child.endswith("base_link"))
+        assert pose.stamp == pytest.approx(newest)
+        ref = read_tf(bag()).lookup("map", "base_link", newest)
+        assert ref is not None and pose.pose.distance(ref)[0] < 1e-6
+        assert source.latest_pose() is None  # yielded once per new stamp
+    standin.close()

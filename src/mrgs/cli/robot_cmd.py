@@ -184,18 +184,26 @@ def _ros2_options(args: argparse.Namespace) -> Any:
 
 
 def _publish_to_ros2(node: Any, args: argparse.Namespace) -> Callable[[], None]:
-    """Publish every new complete map, alignments and poses to ROS 2; returns a closer."""
+    """Publish every new complete map and its alignments to ROS 2, and the team's poses
+    at the pose rate stamped with their own time; returns a closer."""
     from mrgs.node.fusion_worker import FusionResult
     from mrgs.ros2 import Ros2MapPublisher, open_session
+    from mrgs.ros2.periodic import PeriodicTf
 
     pub = Ros2MapPublisher(open_session(_ros2_options(args)), domain_id=args.ros2_domain,
                            own_session=True)
 
     def on_result(res: FusionResult, poses: dict[str, Pose2]) -> None:
-        pub.publish_team(res.complete.grid, dict(res.complete.transforms), dict(poses))
+        pub.publish_team(res.complete.grid, dict(res.complete.transforms), {})
 
     node.listeners.append(on_result)
-    return pub.close
+    tf = PeriodicTf(pub, lambda: node.team_poses_now()[1], rate=node.cfg.poses.rate).start()
+
+    def close() -> None:
+        tf.close()
+        pub.close()
+
+    return close
 
 
 def _serve_dashboard(transport: Any, team: str, key: bytes, port: int) -> Callable[[], None]:

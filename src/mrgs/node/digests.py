@@ -62,6 +62,8 @@ class DigestSchedule:
         """The digest to send now, or ``None``; marks it sent."""
         if not have_map:
             return None
+        if self._last == -math.inf:
+            self._last = now  # the rare digest counts from the first map held
         if self._full_at is not None and now >= self._full_at:
             self._full_at = self._summary_at = None
             self._last = now

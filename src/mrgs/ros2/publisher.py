@@ -9,7 +9,8 @@ publishers, all visible to ``ros2 topic list`` through their rmw_zenoh tokens:
   (the alignment; it changes only when a merge does, and static transforms never go
   stale in RViz). Each message carries the whole set, as tf2's static broadcaster does;
 * ``/tf``: ``<robot>/map -> <robot>/base_link``, each teammate's latest pose in its own
-  map frame.
+  map frame, stamped with the pose's own time (:class:`~mrgs.ros2.periodic.PeriodicTf`
+  publishes them at the pose rate, not only when a fusion finishes).
 
 Frame names follow REP 105 with one prefix per robot (``robot2/map``,
 ``robot2/base_link``), the usual multi-robot convention, so every teammate sits in
@@ -125,15 +126,24 @@ class Ros2MapPublisher(Ros2Client):
         return transforms
 
     def publish_poses(self, poses: Mapping[str, Pose2 | None], stamp: float | None = None,
-                      base_frame: str = "base_link") -> list[StampedTransform]:
+                      base_frame: str = "base_link",
+                      stamps: Mapping[str, float] | None = None) -> list[StampedTransform]:
         """Publish ``<robot>/map -> <robot>/<base_frame>`` for each robot with a pose.
+
+        Args:
+            poses: Robot id to its pose in its own map frame.
+            stamp: Header stamp of robots without their own in ``stamps``; default now.
+            base_frame: The robot frame.
+            stamps: Robot id to the time its pose was true.
 
         Returns:
             The transforms sent (nothing is sent when no robot has a pose).
         """
         when = time.time() if stamp is None else stamp
+        own = stamps or {}
         transforms = [
-            StampedTransform(robot_frame(r, "map"), robot_frame(r, base_frame), when, pose)
+            StampedTransform(robot_frame(r, "map"), robot_frame(r, base_frame),
+                             own.get(r, when), pose)
             for r, pose in sorted(poses.items()) if pose is not None
         ]
         if transforms:

@@ -4,7 +4,9 @@
 ``tf2_msgs/msg/TFMessage`` on ``/tf`` and ``/tf_static`` over Zenoh, in rmw_zenoh or
 zenoh-bridge-ros2dds key style, and yields :class:`~mrgs.node.sources.SourceMap`
 items ``(stamp, grid, pose)`` like the bag reader, where ``pose`` is ``map_frame ->
-base_frame`` at the map's stamp (``None`` while the tf chain is unknown).
+base_frame`` at the map's stamp (``None`` while the tf chain is unknown), and between
+them :class:`~mrgs.node.sources.SourcePose` items: the robot's pose at the newest ``/tf``
+stamp of its frame, at most every ``pose_period`` (0.2 s) while new transforms come.
 
 Maps are latched (transient local): the subscription queries the publisher's cache,
 so a source started after the SLAM node still gets the last map. Transforms are kept
@@ -19,6 +21,7 @@ for a sliding window (``tf_window`` seconds of ``/tf``, the latest of each
 from __future__ import annotations
 
 import logging
+import math
 import threading
 from collections import deque
 from collections.abc import Iterator
@@ -27,9 +30,16 @@ from urllib.parse import parse_qsl
 
 from mrgs.errors import BagError, ConfigError, GeometryError
 from mrgs.geometry import Pose2
-from mrgs.io.rosmsg import GRID_MSGTYPE, TF_MSGTYPE, StampedTransform, cdr_to_grid, cdr_to_tf
+from mrgs.io.rosmsg import (
+    GRID_MSGTYPE,
+    TF_MSGTYPE,
+    StampedTransform,
+    cdr_to_grid,
+    cdr_to_tf,
+    clean_frame,
+)
 from mrgs.io.tf import TfBuffer
-from mrgs.node.sources import SourceMap
+from mrgs.node.sources import SourceItem, SourceMap, SourcePose
 from mrgs.ros2.keys import Distro, KeyStyle
 from mrgs.ros2.liveliness import MAP_QOS, TF_QOS, TF_STATIC_QOS
 from mrgs.ros2.node import Ros2Client, Ros2Context, Ros2Message, open_session
@@ -99,6 +109,9 @@ class Ros2MapSource(Ros2Client):
         self._tf_lock = threading.Condition(threading.RLock())
         self._tf: deque[StampedTransform] = deque(maxlen=20_000)
         self._static: dict[tuple[str, str], StampedTransform] = {}
+        self._robot_stamp = -math.inf   # newest /tf stamp of the robot frame
+        self._pose_stamp = -math.inf    # stamp of the last pose yielded
+        self._last_frame: str | None = None
         super().__init__(Ros2Context(session, domain_id, distro, style, bridge_prefix),
                          node_name, namespace, own_session)
         try:
@@ -131,7 +144,10 @@ class Ros2MapSource(Ros2Client):
         if not transforms:
             return
         newest = max(tr.stamp for tr in transforms)
+        robot = [tr.stamp for tr in transforms if clean_frame(tr.child) == self.base_frame]
         with self._tf_lock:
+            if robot:
+                self._robot_stamp = max(self._robot_stamp, *robot)
             self._tf.extend(transforms)
             while self._tf[0].stamp < newest - self.tf_window:
                 self._tf.popleft()
@@ -186,6 +202,7 @@ class Ros2MapSource(Ros2Client):
         if stamp == 0.0 and msg.attachment is not None:
             stamp = msg.attachment.source_timestamp * 1e-9
         frame = self.map_frame or grid.frame_id
+        self._last_frame = frame
         pose = self.wait_pose(frame, stamp, self.pose_wait) if self._has_tf else None
         return SourceMap(stamp, grid, pose)
 
@@ -199,19 +216,40 @@ class Ros2MapSource(Ros2Client):
             if item is not None:
                 return item
 
-    def __iter__(self) -> Iterator[SourceMap]:
+    def __iter__(self) -> Iterator[SourceItem]:
         return self.iterate()
 
-    def iterate(self, stop: threading.Event | None = None,
-                poll: float = 0.5) -> Iterator[SourceMap]:
-        """Yield maps as they come until the source closes or ``stop`` is set.
+    def latest_pose(self) -> SourcePose | None:
+        """The robot's pose at the newest ``/tf`` stamp of its frame, if not yielded yet.
 
-        ``poll`` bounds how long a set ``stop`` goes unnoticed while no map arrives.
+        Known once the map frame is (``map_frame``, or the frame of a map received).
         """
+        frame = self.map_frame or self._last_frame
+        with self._tf_lock:
+            stamp = self._robot_stamp
+        if frame is None or stamp <= self._pose_stamp:
+            return None
+        pose = self.pose_at(frame, stamp)
+        if pose is None:
+            return None
+        self._pose_stamp = stamp
+        return SourcePose(stamp, pose)
+
+    def iterate(self, stop: threading.Event | None = None, poll: float = 0.5,
+                pose_period: float = 0.2) -> Iterator[SourceItem]:
+        """Yield maps as they come, and the robot's pose from ``/tf`` every ``pose_period``
+        seconds while it moves, until the source closes or ``stop`` is set.
+
+        ``poll`` bounds how long a set ``stop`` goes unnoticed while nothing arrives.
+        """
+        wait = min(poll, pose_period) if self._has_tf else poll
         while not self._closed and not (stop is not None and stop.is_set()):
-            item = self.get(timeout=poll)
+            item = self.get(timeout=wait)
             if item is not None:
                 yield item
+            pose = self.latest_pose() if self._has_tf else None
+            if pose is not None:
+                yield pose
 
     @property
     def dropped(self) -> int:
