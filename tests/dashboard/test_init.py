@@ -10,6 +10,6 @@ def test_all_names_are_public_and_present() -> None:
         n for n in vars(dashboard) if not n.startswith("_")
         and n not in {"annotations", "app", "compose", "feed", "report", "series", "server",
                       "sources",
-                      "state", "tiles"})
+                      "state", "tiles", "traffic"})
     for name in dashboard.__all__:
         assert getattr(dashboard, name) is not None

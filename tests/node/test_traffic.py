@@ -100,3 +100,21 @@ def test_status_is_pulled_not_pushed_and_every_byte_has_a_channel(tmp_path: Path
         assert sum(final.bytes_sent_by_channel.values()) == final.bytes_sent
         assert 0 < final.overhead_bytes < final.bytes_sent
         assert "status" not in heard  # nothing was ever published on a status key
+
+
+def test_status_queries_are_rate_limited() -> None:
+    from mrgs.node.status_service import StatusService
+    from mrgs.transport import MemoryHub, Query
+
+    hub = MemoryHub()
+    built: list[int] = []
+
+    def build() -> bytes:
+        built.append(1)
+        return b"status"
+
+    svc = StatusService(hub.connect("r1"), "mrgs/t/r1/status", build, min_interval=60.0,
+                        burst=3)
+    answers = [svc._answer(Query("mrgs/t/*/status", b"")) for _ in range(10)]
+    assert [len(a) for a in answers] == [1, 1, 1] + [0] * 7
+    assert svc.answered == 3 and svc.refused == 7 and len(built) == 1  # built once, cached

@@ -34,6 +34,7 @@ from typing import Any
 
 from mrgs.dashboard.compose import LayerComposer
 from mrgs.dashboard.series import CounterSeries
+from mrgs.dashboard.traffic import traffic_view
 from mrgs.errors import ConfigError, GeometryError, MrgsError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
@@ -415,6 +416,8 @@ class DashboardState:
                 "plots": plots,
                 "fusion": fusion,
                 "views": [list(v) for v in self.views()],
+                "traffic": traffic_view(r.status for _, r in sorted(self._robots.items())
+                                        if r.status is not None),
             }
 
     def _robot_row(self, name: str, r: _Robot, now: float) -> dict[str, Any]:

@@ -6,9 +6,9 @@ exactly that. It helps
 * shortly after the map changed (``quiet`` seconds after the last publication, once
   per burst of changes): a summary (version and hash, tens of bytes) lets a teammate
   that lost the last delta ask for the changes since its version;
-* when a teammate joins or comes back from a partition: a full digest (per-tile
+* when a teammate comes back from a partition (or restarts): a full digest (per-tile
   hashes), so a teammate holding an older version its owner no longer keeps asks for
-  the differing tiles only;
+  the differing tiles only (a new teammate asks for a keyframe itself);
 * otherwise, once every ``rare`` seconds (a summary), for a loss nothing else revealed.
 
 :class:`DigestSchedule` is a pure state machine; the node asks :meth:`due` each turn.

@@ -373,13 +373,14 @@ class RobotNode:
     def _join(self, key: str) -> None:
         robot = key.rsplit("/", 1)[-1]
         with self._lock:
+            back = robot in self._alive  # a teammate back from a partition or a restart
             self._alive[robot] = True
             self._last_seen[robot] = time.time()
         if robot == self.cfg.robot_id:
             return
         with self._team_lock:
             has_map = self.publisher is not None and self.publisher.current is not None
-        if has_map:
+        if has_map and back:  # a new teammate pulls our keyframe itself
             self.digests.joined(time.monotonic())
         if not self.fuses:
             return

@@ -34,19 +34,25 @@ class StatusService:
         key: The robot's status key (:func:`status_key`).
         build: Returns the signed status message to send (called per query).
         count: Called with every reply sent (the node's traffic meter).
-        min_interval: A query within this many seconds of the last reply gets the
+        min_interval: A query within this many seconds of the last build gets the
             same bytes again instead of a freshly built status.
+        burst: Most replies per ``min_interval`` (queries are not signed: whoever asks
+            more often gets no answer, so a stranger cannot make the robot send more
+            than ``burst`` statuses per interval).
     """
 
     def __init__(self, transport: Transport, key: str, build: Callable[[], bytes],
                  count: Callable[[bytes], None] | None = None,
-                 min_interval: float = 0.5) -> None:
+                 min_interval: float = 0.5, burst: int = 4) -> None:
         self.transport = transport
         self.key = key
         self.build = build
         self.count = count
         self.min_interval = min_interval
         self.answered = 0
+        self.refused = 0
+        self.burst = burst
+        self._window = (-float("inf"), 0)  # (start, replies in it)
         self._cached: tuple[float, bytes] | None = None
         self._handle: Handle | None = None
 
@@ -64,6 +70,13 @@ class StatusService:
 
     def _answer(self, query: Query) -> list[tuple[str, bytes]]:
         now = time.monotonic()
+        start, n = self._window
+        if now - start >= self.min_interval:
+            start, n = now, 0
+        if n >= self.burst:
+            self.refused += 1
+            return []
+        self._window = (start, n + 1)
         if self._cached is not None and now - self._cached[0] < self.min_interval:
             data = self._cached[1]
         else:

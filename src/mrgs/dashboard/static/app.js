@@ -242,7 +242,7 @@ function onState(s) {
   $("alive-count").textContent = s.robots.filter((r) => r.liveness === "alive").length;
   $("team-rate").textContent = fmtRate(s.robots.reduce((a, r) => a + r.rate_sent, 0));
   renderViews(s); renderTeam(); renderNetwork(s); renderRejected(s);
-  renderCompression(s); renderFusion(s); renderRatePlot(s);
+  renderCompression(s); renderFusion(s); renderRatePlot(s); renderTraffic(s);
 }
 
 function renderViews(s) {
@@ -384,6 +384,26 @@ function renderRejected(s) {
       el("span", { class: "muted", text: who.join(" ") })), el("b", { text: String(n) })));
   }
   ul.replaceChildren(...items);
+}
+
+// bytes sent per channel (map, pose, status, digest, repair, other) and the team's total
+function renderTraffic(s) {
+  const t = s.traffic;
+  if (!t) return;
+  const cols = ["robot", ...t.channels, "total", "framing"];
+  $("traffic-table").tHead.replaceChildren(el("tr", {}, ...cols.map((c) => el("th", { text: c }))));
+  const row = (id, by, total, framing) => el("tr", { "data-robot": id },
+    el("td", { text: id }),
+    ...t.channels.map((c) => el("td", { class: "num", "data-channel": c, "data-value": by[c],
+      text: fmtBytes(by[c]) })),
+    el("td", { class: "num", text: fmtBytes(total) }),
+    el("td", { class: "num", text: framing === null ? "" : fmtBytes(framing) }));
+  const rows = t.robots.map((r) => row(r.id, r.by_channel, r.total, r.framing));
+  rows.push(row("team", t.team.by_channel, t.team.total, null));
+  $("traffic-table").tBodies[0].replaceChildren(...rows);
+  const ratio = t.team.seed_over_sent;
+  $("traffic-total").textContent = ratio ? `all channels ${ratio.toFixed(1)}× below the seed's maps (crop + LZ4)`
+    : "bytes sent per channel";
 }
 
 function renderCompression(s) {
