@@ -58,6 +58,10 @@ def register(sub: Any) -> None:
                    help="map dam: minimum seconds between published maps (default: 5)")
     p.add_argument("--dam-min-change", type=int, default=50,
                    help="map dam: minimum changed cells to publish (default: 50)")
+    p.add_argument("--pose-rate", type=float, default=2.0,
+                   help="most pose messages per second (default: 2; 0 = none)")
+    p.add_argument("--pose-heartbeat", type=float, default=5.0,
+                   help="send the pose at least every this many seconds (default: 5)")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--dashboard", action="store_true",
                    help="serve the live dashboard of what this robot hears")
@@ -128,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``mrgs robot``."""
     from mrgs.dam import DamPolicy
     from mrgs.identity import check_robot_id, default_robot_id
+    from mrgs.node.poses import PosePolicy
     from mrgs.node.robot import NodeConfig, RobotNode
     from mrgs.node.sources import load_source, parse_source
     from mrgs.transport import ZenohOptions, ZenohTransport
@@ -154,6 +159,7 @@ def run(args: argparse.Namespace) -> int:
         robot_id=robot_id, team=args.team, key=key, mode=args.mode, out=args.out,
         speed=0.0 if live else args.speed, reference=args.reference, method=args.method,
         dam=DamPolicy(min_interval=args.dam_interval, min_changed_cells=args.dam_min_change),
+        poses=PosePolicy(rate=args.pose_rate, heartbeat=args.pose_heartbeat),
     )
     options = ZenohOptions(listen=tuple(args.listen), connect=tuple(args.connect),
                            multicast_scouting=not args.no_multicast,
