@@ -100,6 +100,13 @@ class MapDam:
         """The last published map."""
         return self._last
 
+    def resume(self, grid: OccupancyGrid, pose: Pose2 | None) -> None:
+        """Start from a map published by an earlier run (a restart): the next map is
+        compared with it, and no interval holds it back (its stamps start anew)."""
+        self._pending = None
+        self._last = DamOutput(grid, pose, -math.inf, 0)
+        self._last_place = Placement(0, 0, grid.height, grid.width, 1)
+
     def offer(self, grid: OccupancyGrid, pose: Pose2 | None, stamp: float) -> DamOutput | None:
         """A new map from the SLAM; returns it (cropped) if it is to be published now."""
         self.counts["received"] += 1

@@ -27,7 +27,7 @@ from typing import Any
 
 from mrgs.datasets import bundled, bundled_dir, shared_data_dir
 from mrgs.errors import ConfigError, DataError
-from mrgs.status import RobotStatus
+from mrgs.status import RobotStatus, parse_tag
 
 __all__ = [
     "DATASETS",
@@ -226,7 +226,8 @@ def convergence(statuses: dict[str, RobotStatus], plans: Sequence[RobotPlan],
         missing = [q for q in producers if q not in c.placed]
         if missing:
             return False, f"{r} has not placed {', '.join(missing)}"
-        stale = [q for q in producers if c.included.get(q) != final[q]]
+        stale = [q for q in producers if c.included.get(q) != final[q]
+                 or c.included_epochs.get(q, statuses[q].epoch) != statuses[q].epoch]
         if stale:
             return False, f"{r} has not merged the last map of {', '.join(stale)}"
     if check_maps and len(fusers) > 1:
@@ -292,18 +293,18 @@ def update_latencies(statuses: dict[str, RobotStatus], plans: Sequence[RobotPlan
     """Seconds from each map version's publication to its inclusion in each teammate's map.
 
     A version counts as included when the teammate first merged that version or a newer
-    one of the same robot.
+    one of the same robot (versions are ``(epoch, version)``: epochs only grow).
     """
     fusers = [p.robot_id for p in plans if p.mode != "mapper"]
     out: list[float] = []
     for sender, st in statuses.items():
         for v_str, t_pub in st.published.items():
-            v = int(v_str)
+            v = parse_tag(v_str)
             for r in fusers:
                 if r == sender or r not in statuses:
                     continue
                 times = statuses[r].included_at.get(sender, {})
-                later = [t for vv, t in times.items() if int(vv) >= v]
+                later = [t for vv, t in times.items() if parse_tag(vv) >= v]
                 if later:
                     out.append(max(0.0, min(later) - t_pub))
     return out

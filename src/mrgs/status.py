@@ -24,10 +24,35 @@ __all__ = [
     "PeerStatus",
     "RobotStatus",
     "SamplePoint",
+    "parse_tag",
     "pose_dict",
+    "version_tag",
 ]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Entries kept in ``published`` and per robot in ``included_at``.
+MAX_TAGS = 256
+
+
+def version_tag(epoch: int, version: int) -> str:
+    """``"<epoch>:<version>"``: a map version that stays unique across restarts."""
+    return f"{epoch}:{version}"
+
+
+def parse_tag(tag: str) -> tuple[int, int]:
+    """``(epoch, version)`` of a :func:`version_tag` (a bare version: epoch 0).
+
+    Epochs only grow (:func:`mrgs.wire.new_epoch`), so tuples compare in publication
+    order.
+
+    Raises:
+        DataError: Not a version tag.
+    """
+    epoch, sep, version = tag.rpartition(":")
+    try:
+        return (int(epoch) if sep else 0, int(version))
+    except ValueError:
+        raise DataError(f"not a map version tag: {tag!r}") from None
 
 
 def pose_dict(p: Pose2) -> dict[str, float]:
@@ -88,6 +113,7 @@ class CompleteStatus:
     origin: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     path: str = ""                  # YAML of the last written complete map, if any
     included: dict[str, int] = field(default_factory=dict)  # robot -> map version included
+    included_epochs: dict[str, int] = field(default_factory=dict)  # robot -> its epoch
 
 
 @dataclass
@@ -125,9 +151,12 @@ class RobotStatus:
     fusions_total: int = 0
     complete: CompleteStatus | None = None
     versions_held: dict[str, int] = field(default_factory=dict)
-    published: dict[str, float] = field(default_factory=dict)  # own map version -> wall time
-    # robot -> {map version: wall time it first entered our complete map}
+    # own version tag (version_tag) -> wall time; the last MAX_TAGS
+    published: dict[str, float] = field(default_factory=dict)
+    # robot -> {version tag: wall time it first entered our complete map}; the last MAX_TAGS
     included_at: dict[str, dict[str, float]] = field(default_factory=dict)
+    # inputs dropped before handling, by queue (bounded: see mrgs.node.ingress)
+    dropped: dict[str, int] = field(default_factory=dict)
     history: list[SamplePoint] = field(default_factory=list)
     schema: int = SCHEMA_VERSION
 

@@ -6,11 +6,19 @@ The node is composed per mode (seed §4.1.1, Fig. 4.3):
 * ``central``: no map of its own; receives every teammate's map and fuses.
 * ``distributed``: everything.
 
-Threads: a replay thread paces the source; the transport's callbacks only queue
-messages into a bounded inbox; the node loop (:meth:`RobotNode.run`) handles the
-inbox, the dam, publishing and status; the fusion thread
-(:class:`~mrgs.node.fusion_worker.FusionWorker`) runs the merge tree so that a slow
-alignment never stalls the network.
+Parts, each in its own module: :class:`~mrgs.node.ingress.Ingress` (the loop's
+bounded, trust-separated inputs), :class:`~mrgs.node.sender.Sender` (maps and requests
+published off the loop), :class:`~mrgs.node.pull.Puller` (catch-up queries),
+:class:`~mrgs.node.book.StatusBook` (what the status reports),
+:class:`~mrgs.node.outputs.MapWriter` (files), :class:`~mrgs.node.store.StateStore`
+(what a restart reads back) and :class:`~mrgs.node.fusion_worker.FusionWorker` (the
+merge tree on its own thread). :class:`RobotNode` wires them.
+
+Threads: a replay thread paces the source into the ingress; transport callbacks check
+signatures (cheap) and queue only verified messages; the node loop
+(:meth:`RobotNode.run`) handles one input at a time and then runs the periodic tasks of
+:attr:`RobotNode.periodic` (dam, digests, pose, files, state, status: add new periodic
+publishers there).
 
 Keys (one team, see :mod:`mrgs.transport.keys`): maps, replies and keyframes on
 ``mrgs/<team>/<robot>/map``, poses on ``.../pose``, digests on ``.../digest``, repair
@@ -24,40 +32,35 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import Counter
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field, replace
-from pathlib import Path
-from typing import NamedTuple
+from dataclasses import dataclass, replace
 
 import lz4.block
 
-from mrgs.dam import DamPolicy, MapDam
+from mrgs.dam import MapDam
 from mrgs.errors import DataError, MrgsError, WireError
 from mrgs.geometry import Pose2
+from mrgs.grid import OccupancyGrid
+from mrgs.node.book import StatusBook, tree_version, untree_version
+from mrgs.node.config import MODES, NodeConfig
 from mrgs.node.fusion_worker import FusionResult, FusionWorker
+from mrgs.node.ingress import Event, Ingress
+from mrgs.node.outputs import MapWriter
+from mrgs.node.pull import Puller
+from mrgs.node.sender import Sender
 from mrgs.node.sources import SourceMap, replay
-from mrgs.status import (
-    CompleteStatus,
-    CompressionStatus,
-    FusionRecord,
-    PeerStatus,
-    RobotStatus,
-    SamplePoint,
-    pose_dict,
-)
-from mrgs.transport import Handle, Inbox, Overflow, QoS, Query, Sample, Transport
-from mrgs.transport.base import Congestion, Priority
-from mrgs.transport.keys import parse_key
+from mrgs.node.store import StateStore
+from mrgs.status import CompleteStatus, CompressionStatus, RobotStatus, pose_dict
+from mrgs.transport import MAP_QOS, Handle, QoS, Query, Sample, Transport
+from mrgs.transport.base import Congestion, Priority, channel_of
 from mrgs.tree import MergeTree
-from mrgs.wire import Endpoint, MapPublisher, StreamConfig, TeamMaps
-from mrgs.wire.message import HASH_BYTES, Kind, Request, RequestMode
+from mrgs.wire import Endpoint, MapPublisher, TeamMaps, new_epoch
+from mrgs.wire.message import HASH_BYTES, Kind, Request, RequestMode, StatusBody, Verified
+from mrgs.wire.team import read_status
 
-__all__ = ["MODES", "NodeConfig", "RobotNode"]
+__all__ = ["MODES", "NodeConfig", "Periodic", "RobotNode"]
 
 log = logging.getLogger(__name__)
-
-MODES = ("distributed", "mapper", "central")
 
 _STATUS_QOS = QoS(reliable=True, congestion=Congestion.DROP, priority=Priority.DATA_LOW)
 _POSE_QOS = QoS(reliable=False, congestion=Congestion.DROP, priority=Priority.INTERACTIVE_LOW,
@@ -68,32 +71,19 @@ _NO_HASH = bytes(HASH_BYTES)  # "no map held" (the wire decoder checks the lengt
 
 
 @dataclass
-class NodeConfig:
-    """How one robot runs."""
+class Periodic:
+    """A task of the node loop run every ``interval`` seconds (monotonic clock)."""
 
-    robot_id: str
-    team: str
-    key: bytes
-    mode: str = "distributed"
-    out: Path | None = None
-    speed: float = 1.0
-    reference: str | None = None       # None: self (distributed), lowest id (central)
-    method: str = "auto"
-    dam: DamPolicy = field(default_factory=DamPolicy)
-    stream: StreamConfig = field(default_factory=StreamConfig)
-    status_interval: float = 2.0
-    write_interval: float = 1.0
-    pose_interval: float = 0.5
-    join_timeout: float = 3.0
-    track_growth: float = 1.25
-    keep_acceptance: float = 0.94
+    name: str
+    interval: float
+    run: Callable[[float], None]
+    due: float = 0.0
 
-
-class _Event(NamedTuple):
-    kind: str            # "sample", "local", "join", "leave", "done", "reply"
-    key: str
-    payload: bytes = b""
-    item: SourceMap | None = None
+    def maybe(self, now: float) -> None:
+        """Run if due."""
+        if now >= self.due:
+            self.due = now + self.interval
+            self.run(now)
 
 
 class RobotNode:
@@ -103,90 +93,109 @@ class RobotNode:
         cfg: Configuration.
         transport: Open transport (the node declares and closes its own entities).
         source: The local maps (not for ``central`` robots).
+        clock: Wall clock for epochs (injectable: a robot's clock may be set back).
     """
 
     def __init__(self, cfg: NodeConfig, transport: Transport,
-                 source: Iterable[SourceMap] | None = None) -> None:
+                 source: Iterable[SourceMap] | None = None,
+                 clock: Callable[[], float] = time.time) -> None:
         if cfg.mode not in MODES:
             raise MrgsError(f"unknown mode {cfg.mode!r}: {', '.join(MODES)}")
         self.cfg = cfg
         self.transport = transport
         self.source = source if cfg.mode != "central" else None
-        self.endpoint = Endpoint(cfg.robot_id, cfg.key)
-        self.publisher = MapPublisher(self.endpoint, cfg.stream) if self.maps_own else None
+        self.endpoint = Endpoint(cfg.robot_id, cfg.key, new_epoch(cfg.state_dir, clock))
+        self.publisher = MapPublisher(self.endpoint, cfg.stream) if cfg.maps_own else None
         self.team = TeamMaps(self.endpoint, self.publisher)
         self.dam = MapDam(cfg.dam)
-        self.inbox: Inbox[_Event] = Inbox(4096, Overflow.FIFO)
+        self.ingress = Ingress(per_sender=cfg.per_sender, local_max=cfg.local_queue)
+        self.book = StatusBook(cfg.robot_id)
+        self.store = None if cfg.state_dir is None else StateStore(cfg.state_dir)
+        self.writer = None if cfg.out is None else MapWriter(cfg.out, cfg.write_interval)
         self.stop_event = threading.Event()
-        self._lock = threading.Lock()
         self._team_lock = threading.RLock()
         self._prefix = f"mrgs/{cfg.team}"
         self._me = f"{self._prefix}/{cfg.robot_id}"
-        self._alive: dict[str, bool] = {}
-        self._last_seen: dict[str, float] = {}
-        self._peer_modes: dict[str, str] = {}
-        self._held: dict[str, tuple[int, int]] = {}   # robot -> (epoch, version) fused
-        self._rejected_local: Counter[str] = Counter()
         self._compression = CompressionStatus()
-        self._published: dict[str, float] = {}
-        self._included_at: dict[str, dict[str, float]] = {}
-        self._fusion_log: list[FusionRecord] = []
-        self._complete: CompleteStatus | None = None
-        self._history: list[SamplePoint] = []
         self._source_done = self.source is None
         self._pose: Pose2 | None = None
         self._started = time.time()
-        self._last_write = 0.0
-        self._unwritten: FusionResult | None = None
-        self._written: dict[str, int] = {}
+        self._stamp_at: tuple[float, float] | None = None  # (map stamp, monotonic) last
+        self._held: dict[str, tuple[int, int]] = {}   # robot -> (epoch, version) fused
         self._handles: list[Handle] = []
-        self.worker: FusionWorker | None = None
+        self._senders: dict[str, Sender] = {}
+        self._puller: Puller | None = None
+        self.worker = self._fusion_worker() if cfg.fuses else None
         #: Called on the fusion thread with each new result and every placed robot's
         #: pose in the complete map (for example to publish them to ROS 2).
         self.listeners: list[Callable[[FusionResult, dict[str, Pose2]], None]] = []
-        if self.fuses:
-            from mrgs.fusion import FusionConfig, align
-            from mrgs.fusion.track import track
-
-            ref = cfg.reference if cfg.reference else (
-                cfg.robot_id if cfg.mode == "distributed" else None)
-            lenient = FusionConfig(min_acceptance=cfg.keep_acceptance)
-            tree = MergeTree(
-                lambda a, b: align(a, b, method=cfg.method),
-                track_growth=cfg.track_growth, tracker=track,
-                keeper=lambda a, b, t: track(a, b, t, lenient),
-            )
-            self.worker = FusionWorker(tree, ref, self._on_fusion)
+        #: The node loop's periodic tasks, run after every input (or 50 ms idle).
+        self.periodic: list[Periodic] = [
+            Periodic("dam", 0.1, self._tick_dam),
+            Periodic("digest", 0.1, self._tick_digest),
+            Periodic("pose", cfg.pose_interval, self._send_pose),
+            Periodic("files", cfg.write_interval, lambda now: self._write_files()),
+            Periodic("state", cfg.write_interval, lambda now: self._save_state()),
+            Periodic("status", cfg.status_interval, lambda now: self._report()),
+        ]
+        self._resume()
 
     @property
     def maps_own(self) -> bool:
         """Whether this robot produces and publishes a map."""
-        return self.cfg.mode in {"distributed", "mapper"}
+        return self.cfg.maps_own
 
     @property
     def fuses(self) -> bool:
         """Whether this robot builds a complete map."""
-        return self.cfg.mode in {"distributed", "central"}
+        return self.cfg.fuses
+
+    def _fusion_worker(self) -> FusionWorker:
+        from mrgs.fusion import FusionConfig, align
+        from mrgs.fusion.track import track
+
+        cfg = self.cfg
+        ref = cfg.reference if cfg.reference else (
+            cfg.robot_id if cfg.mode == "distributed" else None)
+        lenient = FusionConfig(min_acceptance=cfg.keep_acceptance)
+        tree = MergeTree(
+            lambda a, b: align(a, b, method=cfg.method),
+            track_growth=cfg.track_growth, tracker=track,
+            keeper=lambda a, b, t: track(a, b, t, lenient),
+        )
+        return FusionWorker(tree, ref, self._on_fusion)
+
+    def _resume(self) -> None:
+        """Read back the last maps of an earlier run with the same ``--out``."""
+        if self.store is None or not self.cfg.resume:
+            return
+        held = self.store.load()
+        own = held.pop(self.cfg.robot_id, None)
+        if own is not None and self.publisher is not None:
+            self.publisher.resume(own)
+            current = self.publisher.current
+            assert current is not None
+            self.dam.resume(current, own.pose)
+            self._pose = own.pose
+            if self.worker is not None:
+                self.worker.submit(self.cfg.robot_id, current,
+                                   tree_version(self.endpoint.epoch, own.version))
+        for h in held.values():
+            self.team.restore(h)
+            self._maybe_fuse(h.robot_id)
+        if held or own is not None:
+            log.info("resumed %s from %s", sorted([*held, *([own.robot_id] if own else [])]),
+                     self.store.folder)
 
     # ------------------------------------------------------------------ lifecycle
 
     def run(self, duration: float | None = None) -> None:
         """Run until :attr:`stop_event` is set (or ``duration`` seconds pass)."""
+        self._declare()
         t = self.transport
-        p = self._prefix
-        self._handles += [
-            t.declare_token(f"{p}/alive/{self.cfg.robot_id}"),
-            t.subscribe_liveliness(f"{p}/alive/*", self._on_join, self._on_leave),
-            t.subscribe(f"{p}/*/status", self._on_status),
-        ]
-        if self.publisher is not None:
-            self._handles.append(t.subscribe(f"{p}/*/req", self._on_sample))
+        self._senders = {n: Sender(t, n, self.ingress.dropped) for n in ("map", "ctrl")}
         if self.fuses:
-            self._handles += [t.subscribe(f"{p}/*/map", self._on_sample),
-                              t.subscribe(f"{p}/*/pose", self._on_sample),
-                              t.subscribe(f"{p}/*/digest", self._on_sample)]
-        if self.publisher is not None:
-            self._handles.append(t.declare_queryable(f"{self._me}/map/**", self._on_query))
+            self._puller = Puller(self._pull, lambda r: r in self.team.receivers)
         if self.worker is not None:
             self.worker.start()
         replayer = None
@@ -194,43 +203,54 @@ class RobotNode:
             replayer = threading.Thread(target=self._replay, name="mrgs-replay", daemon=True)
             replayer.start()
         deadline = None if duration is None else time.monotonic() + duration
-        next_status = 0.0
-        next_pose = 0.0
         try:
             while not self.stop_event.is_set():
                 if deadline is not None and time.monotonic() >= deadline:
                     break
-                ev = self.inbox.get(timeout=0.05)
+                ev = self.ingress.get(timeout=0.05)
                 if ev is not None:
                     self._handle(ev)
                 now = time.monotonic()
-                if self.publisher is not None:
-                    with self._team_lock:
-                        digests = self.publisher.tick(now)
-                    self._send_all(digests, f"{self._me}/digest", _CTRL_QOS)
-                    if self._pose is not None and now >= next_pose:
-                        next_pose = now + self.cfg.pose_interval
-                        with self._team_lock:
-                            msg = self.publisher.pose_message(self._pose, time.time())
-                        self._send(msg, f"{self._me}/pose", _POSE_QOS)
-                self._write_outputs()
-                if now >= next_status:
-                    next_status = now + self.cfg.status_interval
-                    self._report()
+                for task in self.periodic:
+                    task.maybe(now)
         finally:
-            self.stop_event.set()
-            if replayer is not None:
-                replayer.join(5)
-            if self.worker is not None:
-                self.worker.wait_idle(30)
-                self.worker.stop()
-            self._write_outputs(force=True)
-            self._report(final=True)
-            for h in reversed(self._handles):
-                try:
-                    h.close()
-                except Exception:
-                    log.debug("closing a declaration failed", exc_info=True)
+            self._shutdown(replayer)
+
+    def _declare(self) -> None:
+        t, p = self.transport, self._prefix
+        self._handles += [
+            t.declare_token(f"{p}/alive/{self.cfg.robot_id}"),
+            t.subscribe_liveliness(f"{p}/alive/*", self._on_join, self._on_leave),
+            t.subscribe(f"{p}/*/status", self._on_sample),
+        ]
+        if self.publisher is not None:
+            self._handles.append(t.subscribe(f"{p}/*/req", self._on_sample))
+        if self.fuses:
+            self._handles += [t.subscribe(f"{p}/*/{c}", self._on_sample)
+                              for c in ("map", "pose", "digest")]
+        if self.publisher is not None:
+            self._handles.append(t.declare_queryable(f"{self._me}/map/**", self._on_query))
+
+    def _shutdown(self, replayer: threading.Thread | None) -> None:
+        self.stop_event.set()
+        self.ingress.close()
+        if replayer is not None:
+            replayer.join(5)
+        if self._puller is not None:
+            self._puller.close()
+        if self.worker is not None:
+            self.worker.wait_idle(30)
+            self.worker.stop()
+        for s in self._senders.values():
+            s.close()
+        self._write_files(force=True)
+        self._save_state()
+        self._report(final=True)
+        for h in reversed(self._handles):
+            try:
+                h.close()
+            except Exception:
+                log.debug("closing a declaration failed", exc_info=True)
 
     def stop(self) -> None:
         """Ask :meth:`run` to return."""
@@ -242,36 +262,31 @@ class RobotNode:
         assert self.source is not None
         try:
             for item in replay(self.source, self.cfg.speed, self.stop_event):
-                self.inbox.put(_Event("local", "", item=item))
+                if not self.ingress.local(item, self.stop_event):
+                    return
         except MrgsError as exc:
             log.error("source failed: %s", exc)
         finally:
-            self.inbox.put(_Event("done", ""))
+            self.ingress.done()
+
+    def _admit(self, key: str, payload: bytes) -> None:
+        """Transport thread: check the signature; queue only what verified."""
+        if key.startswith(self._me + "/"):
+            self.book.echo(channel_of(key), len(payload))  # our own, echoed by a wildcard
+            return
+        v = self.team.admit(payload)
+        if v is not None:
+            self.book.heard(v.robot_id, len(payload), time.time())
+            self.ingress.remote(v)
 
     def _on_sample(self, sample: Sample) -> None:
-        if sample.key.startswith(self._me + "/"):
-            return  # our own publication, echoed by a wildcard subscription
-        self.inbox.put(_Event("sample", sample.key, sample.payload))
-
-    def _on_status(self, sample: Sample) -> None:
-        robot = sample.key.split("/")[-2]
-        if robot == self.cfg.robot_id:
-            return
-        try:
-            self.endpoint.open(sample.payload)
-            st = RobotStatus.from_json(self._status_body(sample.payload))
-            with self._lock:
-                self._peer_modes[robot] = st.mode
-                self._last_seen[robot] = time.time()
-        except (WireError, DataError):
-            with self._lock:
-                self._rejected_local["bad_status"] += 1
+        self._admit(sample.key, sample.payload)
 
     def _on_join(self, key: str) -> None:
-        self.inbox.put(_Event("join", key))
+        self.ingress.control("join", key)
 
     def _on_leave(self, key: str) -> None:
-        self.inbox.put(_Event("leave", key))
+        self.ingress.control("leave", key)
 
     def _on_query(self, query: Query) -> list[tuple[str, bytes]]:
         """A teammate's keyframe / repair request, answered with our messages."""
@@ -283,17 +298,16 @@ class RobotNode:
 
     # ------------------------------------------------------------------ handling
 
-    def _handle(self, ev: _Event) -> None:
-        if ev.kind == "local" and ev.item is not None:
-            self._local(ev.item)
-        elif ev.kind == "sample":
-            self._remote(ev.key, ev.payload)
-        elif ev.kind == "join":
-            self._join(ev.key)
-        elif ev.kind == "leave":
+    def _handle(self, ev: Event) -> None:
+        if ev.kind == "local" and ev.local is not None:
+            self._local(ev.local)
+        elif ev.kind == "remote" and ev.remote is not None:
+            self._remote(ev.remote)
+        elif ev.kind in ("join", "leave"):
             robot = ev.key.rsplit("/", 1)[-1]
-            with self._lock:
-                self._alive[robot] = False
+            self.book.liveliness(robot, ev.kind == "join")
+            if ev.kind == "join" and robot != self.cfg.robot_id and self._puller is not None:
+                self._puller.want(robot)
         elif ev.kind == "done":
             if self.publisher is not None:
                 out = self.dam.flush()
@@ -304,43 +318,49 @@ class RobotNode:
     def _local(self, item: SourceMap) -> None:
         if item.pose is not None:
             self._pose = item.pose
+        self._stamp_at = (item.stamp, time.monotonic())
         out = self.dam.offer(item.grid, item.pose, item.stamp)
         if out is not None:
             self._publish_map(out.grid, out.stamp, out.pose)
 
-    def _publish_map(self, grid: object, stamp: float, pose: Pose2 | None) -> None:
+    def _publish_map(self, grid: OccupancyGrid, stamp: float, pose: Pose2 | None) -> None:
         assert self.publisher is not None
-        from mrgs.grid import OccupancyGrid
-
-        assert isinstance(grid, OccupancyGrid)
         with self._team_lock:
             msgs = self.publisher.publish(grid, stamp, pose, now=time.monotonic())
             current = self.publisher.current
             version = self.publisher.version
-        sent = self._send_all(msgs, f"{self._me}/map", QoS())
-        now = time.time()
-        with self._lock:
-            self._published[str(version)] = now
-            c = self._compression
-            c.raw_bytes += grid.width * grid.height
-            c.seed_bytes += len(lz4.block.compress(grid.data.tobytes(), store_size=False))
-            c.sent_bytes += sent
+        for m in msgs:
+            self._senders["map"].send(f"{self._me}/map", m, MAP_QOS)
+        self.book.published(self.endpoint.epoch, version, time.time())
+        c = self._compression
+        c.raw_bytes += grid.width * grid.height
+        c.seed_bytes += len(lz4.block.compress(grid.data.tobytes(), store_size=False))
+        c.sent_bytes += sum(len(m) for m in msgs)
         if self.worker is not None and current is not None:
-            self.worker.submit(self.cfg.robot_id, current, version)
+            self.worker.submit(self.cfg.robot_id, current,
+                               tree_version(self.endpoint.epoch, version))
 
-    def _remote(self, key: str, payload: bytes) -> None:
-        robot = key[len(self._prefix) + 1:].split("/", 1)[0]   # mrgs/<team>/<robot>/...
-        with self._lock:
-            self._last_seen[robot] = time.time()
+    def _remote(self, v: Verified) -> None:
+        msg = self.team.open(v)   # the body: pure, outside the lock
+        if msg is None:
+            return
+        if isinstance(msg.body, StatusBody):
+            try:
+                self.book.mode(msg.robot_id, read_status(msg).mode)
+            except WireError as exc:
+                self.team.rejected.count(exc.reason)
+            except DataError:
+                self.team.rejected.count("bad_status")
+            return
         with self._team_lock:
-            out = self.team.receive(payload, time.monotonic())
+            out = self.team.apply(msg, time.monotonic())
         for data in out:
             kind = data[5] if len(data) > 5 else -1
             if kind == Kind.REQUEST:
-                self._send(data, f"{self._me}/req", _CTRL_QOS)
+                self._senders["ctrl"].send(f"{self._me}/req", data, _CTRL_QOS)
             else:
-                self._send(data, f"{self._me}/map", QoS())
-        self._maybe_fuse(robot)
+                self._senders["map"].send(f"{self._me}/map", data, MAP_QOS)
+        self._maybe_fuse(msg.robot_id)
 
     def _maybe_fuse(self, robot: str) -> None:
         if self.worker is None or robot == self.cfg.robot_id:
@@ -353,64 +373,94 @@ class RobotNode:
         if self._held.get(robot) == held:
             return
         self._held[robot] = held
-        self.worker.submit(robot, state.map, _version_key(state.epoch, state.version))
-
-    def _join(self, key: str) -> None:
-        robot = key.rsplit("/", 1)[-1]
-        with self._lock:
-            self._alive[robot] = True
-            self._last_seen[robot] = time.time()
-        if robot == self.cfg.robot_id or not self.fuses:
-            return
-        threading.Thread(target=self._pull, args=(robot,), daemon=True,
-                         name=f"mrgs-pull-{robot}").start()
+        self.worker.submit(robot, state.map, tree_version(state.epoch, state.version))
 
     def _pull(self, robot: str) -> None:
         """Ask a (re)joining teammate's queryable for what we miss of its map.
 
-        A robot we hold a synced map of (back from a partition) is asked for the changes
-        since our version, which its publisher answers with a delta when it still has that
-        version (few bytes); otherwise, and for a new teammate, for a keyframe.
+        A robot whose map we hold (back from a partition, or from an earlier run) is
+        asked for the changes since that version, by hash, which its publisher answers
+        with a delta when it still has that version; otherwise for a keyframe.
         """
         with self._team_lock:
             state = self.team.get(robot)
             rx = self.team.receivers.get(robot)
-            if state is not None and state.synced and rx is not None:
-                req = Request(robot, state.epoch, RequestMode.SINCE, state.version, rx.hash)
+            if state is not None and rx is not None and rx.cells is not None:
+                req = Request(robot, rx.epoch or 0, RequestMode.SINCE, rx.version, rx.hash)
             else:
                 req = Request(robot, 0 if state is None else state.epoch,
                               RequestMode.KEYFRAME, 0, _NO_HASH)
-        with self._team_lock:
             payload = self.endpoint.seal(0, time.time(), req)
-        try:
-            replies = self.transport.get(f"{self._prefix}/{robot}/map/sync", payload,
-                                         timeout=self.cfg.join_timeout)
-        except MrgsError as exc:
-            log.info("pull from %s failed: %s", robot, exc)
-            return
+        replies = self.transport.get(f"{self._prefix}/{robot}/map/sync", payload,
+                                     timeout=self.cfg.join_timeout)
         for r in replies:
-            self.inbox.put(_Event("sample", r.key, r.payload))
+            self._admit(r.key, r.payload)
 
-    # ------------------------------------------------------------------ outputs
+    # ------------------------------------------------------------------ periodic
 
-    def _send(self, data: bytes, key: str, qos: QoS) -> int:
+    def _tick_dam(self, now: float) -> None:
+        """Let a map held back by the dam out once its interval passed (a live source's
+        last map has no successor to carry it)."""
+        if self.publisher is None or self._stamp_at is None:
+            return
+        stamp, at = self._stamp_at
+        rate = self.cfg.speed if self.cfg.speed > 0 else 1.0
+        out = self.dam.tick(stamp + (now - at) * rate)
+        if out is not None:
+            self._publish_map(out.grid, out.stamp, out.pose)
+
+    def _tick_digest(self, now: float) -> None:
+        if self.publisher is None:
+            return
+        with self._team_lock:
+            digests = self.publisher.tick(now)
+        for d in digests:
+            self._send(f"{self._me}/digest", d, _POSE_QOS)
+
+    def _send_pose(self, now: float) -> None:
+        if self.publisher is None or self._pose is None:
+            return
+        with self._team_lock:
+            msg = self.publisher.pose_message(self._pose, time.time())
+        self._send(f"{self._me}/pose", msg, _POSE_QOS)
+
+    def _send(self, key: str, data: bytes, qos: QoS) -> None:
+        """Publish a small DROP message from the loop (it never blocks)."""
         try:
             self.transport.publish(key, data, qos=qos)
         except MrgsError as exc:
             log.warning("publish on %s failed: %s", key, exc)
-            return 0
-        return len(data)
 
-    def _send_all(self, msgs: Iterable[bytes], key: str, qos: QoS) -> int:
-        return sum(self._send(m, key, qos) for m in msgs)
+    def _write_files(self, force: bool = False) -> None:
+        if self.writer is None:
+            return
+        try:
+            path = self.writer.write(force)
+        except (OSError, MrgsError) as exc:
+            log.warning("maps not written to %s: %s", self.cfg.out, exc)
+            return
+        if path is not None:
+            self.book.set_complete_path(path)
 
-    def _status_body(self, data: bytes) -> bytes:
-        msg = self.endpoint.open(data)
-        body = getattr(msg.body, "payload", b"")
-        return bytes(body)
+    def _save_state(self) -> None:
+        """Persist our map and every teammate's map held (the unchanged ones skipped)."""
+        if self.store is None:
+            return
+        with self._team_lock:
+            held = [rx.held() for rx in self.team.receivers.values()]
+            if self.publisher is not None:
+                held.append(self.publisher.held())
+        try:
+            for h in held:
+                if h is not None:
+                    self.store.save(h)
+        except OSError as exc:
+            log.warning("state not saved to %s: %s", self.store.folder, exc)
+
+    # ------------------------------------------------------------------ fusion
 
     def _on_fusion(self, res: FusionResult) -> None:
-        """Fusion thread: record the new complete map and write it out (rate-limited)."""
+        """Fusion thread: record the new complete map and queue it for writing."""
         c = res.complete
         own_poses: dict[str, Pose2] = {}
         poses: dict[str, dict[str, float]] = {}
@@ -422,119 +472,66 @@ class RobotNode:
             if pose is not None:
                 own_poses[r] = pose
                 poses[r] = pose_dict(t @ pose)
-        included = {r: _version_of(v) for r, v in res.included.items()}
+        tags = {r: untree_version(v) for r, v in res.included.items()}
+        prev = self.book.complete
         status = CompleteStatus(
             reference=c.reference, placed=sorted(c.transforms), unplaced=list(c.unplaced),
             transforms={r: pose_dict(t) for r, t in c.transforms.items()}, poses=poses,
             width=c.grid.width, height=c.grid.height, resolution=c.grid.resolution,
-            origin=list(c.grid.origin), included=included,
+            origin=list(c.grid.origin), included={r: v for r, (_, v) in tags.items()},
+            included_epochs={r: e for r, (e, _) in tags.items()},
+            version=(prev.version + 1) if prev else 1, path=prev.path if prev else "",
         )
-        with self._lock:
-            status.version = (self._complete.version + 1) if self._complete else 1
-            status.path = self._complete.path if self._complete else ""
-            self._complete = status
-            self._unwritten = res
-            for r, v in included.items():
-                self._included_at.setdefault(r, {}).setdefault(str(v), res.time)
-            for d in res.decisions:
-                self._fusion_log.append(FusionRecord(
-                    list(d.left), list(d.right), d.accepted, d.acceptance, d.overlap,
-                    d.reason, d.source, res.time))
-            del self._fusion_log[:-200]
+        self.book.fused(res, status)
+        if self.writer is not None:
+            self.writer.offer(res)
         for listener in self.listeners:
             try:
                 listener(res, own_poses)
             except Exception:
                 log.exception("a fusion listener failed")
 
-    def _write_outputs(self, force: bool = False) -> None:
-        """Write the latest complete map and the local maps it was made of (rate-limited).
-
-        ``<out>/complete.yaml`` (+ ``.pgm``, ``.png``) and ``<out>/maps/<robot>.yaml`` for
-        every robot's map the tree holds, rewritten only when its version changed.
-        """
-        with self._lock:
-            res = self._unwritten
-        if res is None or self.cfg.out is None:
-            return
-        now = time.monotonic()
-        if not force and now - self._last_write < self.cfg.write_interval:
-            return
-        from mrgs.io.mapfile import save_map
-        from mrgs.io.render import save_png
-
-        self._last_write = now
-        out = self.cfg.out
-        (out / "maps").mkdir(parents=True, exist_ok=True)
-        for robot, grid in res.grids.items():
-            version = res.included.get(robot)
-            if version is not None and self._written.get(robot) != version:
-                save_map(grid, out / "maps" / f"{robot}.yaml")
-                self._written[robot] = version
-        path = str(save_map(res.complete.grid, out / "complete.yaml"))
-        try:
-            save_png(res.complete.grid, out / "complete.png")
-        except MrgsError as exc:
-            log.warning("complete map PNG not written: %s", exc)
-        with self._lock:
-            if self._unwritten is res:
-                self._unwritten = None
-            if self._complete is not None:
-                self._complete.path = path
+    # ------------------------------------------------------------------ status
 
     def status(self) -> RobotStatus:
-        """A snapshot of everything this robot reports."""
+        """A snapshot of everything this robot reports (reading it changes nothing)."""
         snap = self.transport.stats.snapshot()
-        with self._team_lock, self._lock:
-            peers: dict[str, PeerStatus] = {}
-            names = set(self._alive) | set(self.team.receivers) | set(self._last_seen)
-            names.discard(self.cfg.robot_id)
-            for r in sorted(names):
-                st = self.team.get(r)
-                peers[r] = PeerStatus(
-                    alive=self._alive.get(r, False), mode=self._peer_modes.get(r, ""),
-                    last_seen=self._last_seen.get(r, 0.0),
-                    map_version=None if st is None else st.version,
-                    epoch=None if st is None else st.epoch,
-                    bytes_received=snap.received_by_peer.get(r, 0),
-                )
-            # Zenoh delivers our own publications to our wildcard subscriptions too.
-            own_echo = snap.received_by_peer.get(self.cfg.robot_id, 0)
-            rejected = Counter(self.team.rejected) + self._rejected_local
-            self._history.append(SamplePoint(time.time(), snap.bytes_sent,
-                                             snap.bytes_received - own_echo))
-            del self._history[:-600]
-            held = {r: s.version for r, s in self.team.maps().items()}
-            if self.publisher is not None:
-                held[self.cfg.robot_id] = self.publisher.version
-            return RobotStatus(
-                robot=self.cfg.robot_id, team=self.cfg.team, mode=self.cfg.mode,
-                epoch=self.endpoint.epoch, time=time.time(), started=self._started,
-                source_done=self._source_done,
-                map_version=None if self.publisher is None else self.publisher.version,
-                pose=None if self._pose is None else pose_dict(self._pose),
-                bytes_sent=snap.bytes_sent,
-                bytes_received=snap.bytes_received - own_echo,
-                messages_sent=snap.messages_sent, messages_received=snap.messages_received,
-                received_by_channel=_by_channel(snap.received_by_key, self.cfg.robot_id),
-                rejected=dict(rejected), peers=peers,
-                compression=CompressionStatus(**vars(self._compression)),
-                fusion=list(self._fusion_log),
-                fusions_total=0 if self.worker is None else self.worker.fusions_total,
-                complete=self._complete, versions_held=held,
-                published=dict(self._published),
-                included_at={r: dict(v) for r, v in self._included_at.items()},
-                history=list(self._history),
-            )
+        book = self.book
+        with self._team_lock:
+            maps = self.team.maps()
+            version = None if self.publisher is None else self.publisher.version
+            rejected = self.team.rejected.as_dict()
+        held = {r: s.version for r, s in maps.items()}
+        if version is not None:
+            held[self.cfg.robot_id] = version
+        return RobotStatus(
+            robot=self.cfg.robot_id, team=self.cfg.team, mode=self.cfg.mode,
+            epoch=self.endpoint.epoch, time=time.time(), started=self._started,
+            source_done=self._source_done, map_version=version,
+            pose=None if self._pose is None else pose_dict(self._pose),
+            bytes_sent=snap.bytes_sent, bytes_received=book.received(snap),
+            messages_sent=snap.messages_sent, messages_received=snap.messages_received,
+            received_by_channel=book.received_by_channel(snap),
+            rejected=rejected, peers=book.peers(maps),
+            compression=replace(self._compression),
+            fusion=book.fusion_log(),
+            fusions_total=0 if self.worker is None else self.worker.fusions_total,
+            complete=None if book.complete is None else replace(book.complete),
+            versions_held=held,
+            published=book.published_tags(), included_at=book.included_at(),
+            history=book.history(), dropped=self.ingress.dropped.as_dict(),
+        )
 
     def _report(self, final: bool = False) -> None:
+        self.book.sample(time.time(), self.transport.stats.snapshot())
         st = self.status()
         if self.cfg.out is not None:
-            self.cfg.out.mkdir(parents=True, exist_ok=True)
-            st.write(self.cfg.out / "status.json")
+            try:
+                self.cfg.out.mkdir(parents=True, exist_ok=True)
+                st.write(self.cfg.out / "status.json")
+            except OSError as exc:
+                log.warning("status not written to %s: %s", self.cfg.out, exc)
         if not final:
-            from mrgs.wire.message import StatusBody
-
             # On the wire, only what teammates and observers need now: the full history
             # stays in status.json.
             lean = replace(st, history=[], published={}, included_at={},
@@ -542,23 +539,4 @@ class RobotNode:
             with self._team_lock:
                 data = self.endpoint.seal(st.map_version or 0, st.time,
                                           StatusBody(lean.to_wire()))
-            self._send(data, f"{self._me}/status", _STATUS_QOS)
-
-
-def _version_key(epoch: int, version: int) -> int:
-    """One increasing number per (epoch, version): the tree's version of a teammate's map."""
-    return (epoch << 24) | (version & 0xFFFFFF)
-
-
-def _version_of(key: int) -> int:
-    return key & 0xFFFFFF
-
-
-def _by_channel(by_key: dict[str, int], own: str) -> dict[str, int]:
-    """Received bytes per channel of the mrgs keys, our own echoes left out."""
-    out: Counter[str] = Counter()
-    for key, n in by_key.items():
-        parts = parse_key(key)
-        if parts is not None and parts.robot != own:
-            out[parts.channel] += n
-    return dict(out)
+            self._send(f"{self._me}/status", data, _STATUS_QOS)

@@ -171,10 +171,12 @@ class TeamMaps:
 
     def handle(self, v: Verified, now: float | None = None) -> list[bytes]:
         """Decode and apply one admitted message; returns the messages to send."""
-        t = time.monotonic() if now is None else now
         msg = self.open(v)
-        if msg is None:
-            return []
+        return [] if msg is None else self.apply(msg, now)
+
+    def apply(self, msg: Message, now: float | None = None) -> list[bytes]:
+        """Apply one decoded, admitted message; returns the messages to send."""
+        t = time.monotonic() if now is None else now
         if isinstance(msg.body, StatusBody):
             self.accepted["status"] += 1
             return []

@@ -1,0 +1,59 @@
+"""How one robot runs: :class:`NodeConfig` and the modes (seed §4.1.1, Fig. 4.3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mrgs.dam import DamPolicy
+from mrgs.wire import StreamConfig
+
+__all__ = ["MODES", "NodeConfig"]
+
+MODES = ("distributed", "mapper", "central")
+
+
+@dataclass
+class NodeConfig:
+    """How one robot runs.
+
+    ``out`` is the robot's folder: complete map, ``maps/``, ``status.json`` and
+    ``state/`` (the epoch counter and the last verified maps, read back by a restart).
+    Queue bounds: ``per_sender`` messages per verified teammate, ``local_queue`` local
+    maps (the source waits when it is full).
+    """
+
+    robot_id: str
+    team: str
+    key: bytes
+    mode: str = "distributed"
+    out: Path | None = None
+    speed: float = 1.0
+    reference: str | None = None       # None: self (distributed), lowest id (central)
+    method: str = "auto"
+    dam: DamPolicy = field(default_factory=DamPolicy)
+    stream: StreamConfig = field(default_factory=StreamConfig)
+    status_interval: float = 2.0
+    write_interval: float = 1.0
+    pose_interval: float = 0.5
+    join_timeout: float = 3.0
+    track_growth: float = 1.25
+    keep_acceptance: float = 0.94
+    per_sender: int = 256
+    local_queue: int = 16
+    resume: bool = True
+
+    @property
+    def maps_own(self) -> bool:
+        """Whether this robot produces and publishes a map."""
+        return self.mode in {"distributed", "mapper"}
+
+    @property
+    def fuses(self) -> bool:
+        """Whether this robot builds a complete map."""
+        return self.mode in {"distributed", "central"}
+
+    @property
+    def state_dir(self) -> Path | None:
+        """``<out>/state``, or ``None`` without an output folder."""
+        return None if self.out is None else self.out / "state"
