@@ -11,7 +11,9 @@ Source specs (``mrgs robot --source SPEC``):
 * ``log:PATH`` or a CARMEN file (``.log``, ``.clf``, ``.gz``, ``.bz2``): scans through
   the known-pose mapper, a map every ``every`` scans; with ``run=(i, n)`` only robot run
   ``i`` of ``n`` disjoint runs of the log, in that run's own frame;
-* ``ros2:/topic``: a live ROS 2 topic over Zenoh (:mod:`mrgs.ros2`).
+* ``ros2:/topic``: a live ROS 2 topic over Zenoh (:mod:`mrgs.ros2`);
+* ``loop:SPEC``: a bag or log source replayed over and over, its stamps kept
+  increasing (a soak test's endless source).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -27,7 +29,8 @@ from mrgs.errors import ConfigError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 
-__all__ = ["SourceMap", "SourceSpec", "load_source", "parse_source", "replay"]
+__all__ = ["BagSource", "SourceMap", "SourceSpec", "load_source", "looped", "parse_source",
+           "replay"]
 
 _BAG_SUFFIXES = {".bag", ".db3", ".mcap"}
 _LOG_SUFFIXES = {".log", ".clf", ".gz", ".bz2", ".carmen"}
@@ -51,6 +54,7 @@ class SourceSpec:
     every: int = 25
     run: tuple[int, int] | None = None
     resolution: float = 0.05
+    loop: bool = False
 
 
 def parse_source(spec: str, topic: str = "/map", every: int = 25,
@@ -61,6 +65,11 @@ def parse_source(spec: str, topic: str = "/map", every: int = 25,
         ConfigError: Unknown kind, missing file, or a bad run index.
     """
     kind, sep, rest = spec.partition(":")
+    if sep and kind == "loop":
+        inner = parse_source(rest, topic, every, run, resolution)
+        if inner.kind == "ros2":
+            raise ConfigError(f"cannot loop a live source: {spec!r}")
+        return replace(inner, loop=True)
     if sep and kind in {"bag", "log", "ros2"}:
         target = rest
     else:
@@ -90,13 +99,75 @@ def load_source(spec: SourceSpec, frame_id: str = "map") -> Iterable[SourceMap]:
     Raises:
         ConfigError: A ``ros2`` spec (open it with :mod:`mrgs.ros2`).
     """
+    if spec.loop:
+        return _Looped(replace(spec, loop=False), frame_id)
     if spec.kind == "bag":
-        from mrgs.io.bag import read_maps
-
-        return [SourceMap(m.stamp, m.grid, m.pose) for m in read_maps(spec.target, spec.topic)]
+        return BagSource(spec.target, spec.topic)
     if spec.kind == "log":
-        return _log_maps(spec, frame_id)
+        return _LogSource(spec, frame_id)
     raise ConfigError(f"{spec.kind} sources are live; open them with mrgs.ros2")
+
+
+class BagSource:
+    """The maps of a bag, decoded one at a time as they are taken (memory stays flat
+    however long the bag); every iteration reads the bag again, so it can be looped.
+
+    Raises (when iterated):
+        BagError: The bag or its topic cannot be read.
+    """
+
+    def __init__(self, path: str | Path, topic: str = "/map") -> None:
+        self.path = Path(path)
+        self.topic = topic
+
+    def __iter__(self) -> Iterator[SourceMap]:
+        from mrgs.io.bag import iter_maps
+
+        for m in iter_maps(self.path, self.topic):
+            yield SourceMap(m.stamp, m.grid, m.pose)
+
+
+def looped(source: Iterable[SourceMap], times: int | None = None) -> Iterator[SourceMap]:
+    """``source`` over and over (``None``: forever), stamps made to keep increasing.
+
+    Each pass is shifted to start one median map interval after the previous pass
+    ended, so a paced replay (:func:`replay`) keeps its rhythm (a soak's source).
+    """
+    offset = 0.0
+    n = 0
+    while times is None or n < times:
+        first = last = None
+        gaps: list[float] = []
+        for item in source:
+            if first is None:
+                first = item.stamp
+            elif last is not None:
+                gaps.append(item.stamp - last)
+            last = item.stamp
+            yield SourceMap(item.stamp + offset, item.grid, item.pose)
+        if first is None or last is None:
+            return
+        gap = sorted(gaps)[len(gaps) // 2] if gaps else 1.0
+        offset += last - first + max(gap, 1e-3)
+        n += 1
+
+
+class _LogSource:
+    """A CARMEN log's maps, mapped again at every iteration."""
+
+    def __init__(self, spec: SourceSpec, frame_id: str) -> None:
+        self.spec, self.frame_id = spec, frame_id
+
+    def __iter__(self) -> Iterator[SourceMap]:
+        return _log_maps(self.spec, self.frame_id)
+
+
+class _Looped:
+    def __init__(self, spec: SourceSpec, frame_id: str) -> None:
+        self.inner = load_source(spec, frame_id)
+
+    def __iter__(self) -> Iterator[SourceMap]:
+        return looped(self.inner)
 
 
 def _log_maps(spec: SourceSpec, frame_id: str) -> Iterator[SourceMap]:

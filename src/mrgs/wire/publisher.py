@@ -197,7 +197,8 @@ class MapPublisher:
         s.anchor = held.info.anchor
         s.history.clear()
         s.history[held.version] = _Version(held.info, cells, held.hash)
-        s.kf_stamp, s.last_sent, s.stamp = -math.inf, -math.inf, held.stamp
+        # The keyframe interval restarts with the next map (the source's stamps may too).
+        s.kf_stamp, s.last_sent, s.stamp = math.nan, -math.inf, held.stamp
         self.pose = held.pose
         self._resumed = True
 
@@ -245,6 +246,8 @@ class MapPublisher:
                             s.anchor)
         cur = _Version(info, cells, map_hash(info, cells))
         self._remember(cur)
+        if math.isnan(s.kf_stamp):
+            s.kf_stamp = stamp
         due = (cfg.keyframe_every and s.version - s.kf_version > cfg.keyframe_every) or (
             cfg.keyframe_interval and stamp - s.kf_stamp >= cfg.keyframe_interval)
         if prev is None or shift is None or due:
