@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+import itertools
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -219,3 +220,43 @@ def test_every_real_bag(data_file: Callable[[str], Path]) -> None:
         # the laser) free space, except in the first maps of a run
         free = free_at_pose(maps, radius=3)[1:]
         assert all(free[len(free) // 2:]) and sum(free) >= 0.8 * len(free), (bag.name, free)
+
+
+def _count_reads(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """Count map messages read from a bag (raw bytes taken off the reader)."""
+    import rosbags.highlevel
+
+    calls = [0]
+    real = rosbags.highlevel.AnyReader.messages
+
+    def counted(self: object, *args: object, **kw: object):  # type: ignore[no-untyped-def]
+        for conn, t, raw in real(self, *args, **kw):  # type: ignore[arg-type]
+            if conn.topic == "/map":
+                calls[0] += 1
+            yield conn, t, raw
+
+    monkeypatch.setattr(rosbags.highlevel.AnyReader, "messages", counted)
+    return calls
+
+
+def test_a_bag_source_reads_one_map_at_a_time_and_loops(monkeypatch: pytest.MonkeyPatch
+                                                         ) -> None:
+    """A robot's bag source holds no more than the map it hands out (memory flat on a
+    long bag), and can be iterated again (a looped soak source)."""
+    from mrgs.datasets import bundled_dir
+    from mrgs.node.sources import load_source, looped, parse_source
+
+    path = bundled_dir() / "bags" / "isr_small__isr_small_gmapping__1.bag"
+    reads = _count_reads(monkeypatch)
+    source = load_source(parse_source(str(path)))
+    it = iter(source)
+    first = next(it)
+    assert reads[0] == 1 and first.pose is not None
+    next(it)
+    assert reads[0] == 2
+    n = 2 + sum(1 for _ in it)
+    again = list(looped(source, times=2))
+    assert len(again) == 2 * n
+    stamps = [m.stamp for m in again]
+    assert all(b > a for a, b in itertools.pairwise(stamps))
+    assert np.array_equal(again[n].grid.data, again[0].grid.data)

@@ -223,7 +223,7 @@ def _maps_and_tf(reader: Any, path: str | Path, conns: list[Any], tf: TfBuffer, 
     return kept
 
 
-def _maps(path: str | Path, topic: str, options: MapOptions, last: bool
+def _maps(path: str | Path, topic: str, options: MapOptions, last: bool, stream: bool = False
           ) -> Iterator[StampedMap]:
     import lz4.frame
 
@@ -232,8 +232,14 @@ def _maps(path: str | Path, topic: str, options: MapOptions, last: bool
         conns = _connections(reader, path, topic)
         tf: TfBuffer | None = None
         messages: Iterable[tuple[int, tuple[Any, int, bytes]]]
-        compressed = bool(options.get("with_pose", True))
-        if compressed:
+        with_pose = bool(options.get("with_pose", True))
+        compressed = with_pose and not stream
+        if with_pose and stream:
+            # Two passes: the transforms first, then one map message at a time.
+            tf = _read_tf(reader, path, options.get("max_extrapolation",
+                                                    DEFAULT_MAX_EXTRAPOLATION))
+            messages = enumerate(reader.messages(connections=conns))
+        elif compressed:
             tf = TfBuffer(options.get("max_extrapolation", DEFAULT_MAX_EXTRAPOLATION))
             messages = _maps_and_tf(reader, path, conns, tf, last)
         else:
@@ -251,9 +257,10 @@ def iter_maps(path: str | Path, topic: str = "/map", **options: Unpack[MapOption
               ) -> Iterator[StampedMap]:
     """Yield the maps on ``topic`` one at a time, in bag order (for large bags).
 
-    With poses, one pass over the bag reads the transforms and keeps the raw map
-    messages lz4-compressed (a few kB each); maps are then decoded one at a time.
-    Without poses, maps are read and decoded as the bag is read.
+    Memory stays flat in the number of maps: with poses, a first pass reads the
+    transforms, a second reads and decodes one map message at a time; without poses,
+    one pass does. (:func:`read_maps` reads the bag once and keeps the raw map messages
+    lz4-compressed instead, which halves the chunk decompression.)
 
     Args:
         path: The bag.
@@ -264,7 +271,7 @@ def iter_maps(path: str | Path, topic: str = "/map", **options: Unpack[MapOption
         BagError: Missing bag or topic (the message lists the bag's topics),
             wrong message type, malformed message.
     """
-    return _maps(path, topic, options, last=False)
+    return _maps(path, topic, options, last=False, stream=True)
 
 
 def read_maps(path: str | Path, topic: str = "/map", **options: Unpack[MapOptions]
