@@ -92,10 +92,12 @@ class Team:
         speed: Replay speed factor.
     """
 
-    def __init__(self, lab: NetLab, root: Path, speed: float = 8.0) -> None:
+    def __init__(self, lab: NetLab, root: Path, speed: float = 8.0,
+                 options: dict[str, Any] | None = None) -> None:
         self.lab = lab
         self.root = root
         self.speed = speed
+        self.options = options or {}
         self.team = f"faults-{secrets.token_hex(3)}"
         self.key_file = self._key("team.key")
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
@@ -110,7 +112,7 @@ class Team:
         os.chmod(path, 0o600)
         return path
 
-    def start(self, robot: str, host: str, source: Path, *, listen: Sequence[str] = (),
+    def start(self, robot: str, host: str, source: Path | str, *, listen: Sequence[str] = (),
               connect: Sequence[str] = (), key_file: Path | None = None,
               extra: Sequence[str] = (), member: bool = True) -> subprocess.Popen[bytes]:
         """Start one robot; ``member=False`` keeps it out of the convergence check."""
@@ -441,7 +443,14 @@ _RUNNERS: dict[str, Callable[[NetLab, Team, FaultResult], None]] = {
 }
 
 
-def run_scenario(name: str, root: Path, speed: float = 8.0) -> FaultResult:
+def _runners() -> dict[str, Callable[[NetLab, Team, FaultResult], None]]:
+    """Every scenario: these and :mod:`mrgs.bench.faults_hardening`'s."""
+    from mrgs.bench import faults_hardening
+
+    return {**_RUNNERS, **faults_hardening.RUNNERS}
+
+
+def run_scenario(name: str, root: Path, speed: float = 8.0, **options: Any) -> FaultResult:
     """Run one scenario in a fresh lab under ``root``; the lab is torn down on return.
 
     A step that does not happen in time ends the run with ``converged=False`` and the
@@ -451,16 +460,17 @@ def run_scenario(name: str, root: Path, speed: float = 8.0) -> FaultResult:
         ConfigError: Unknown scenario.
         NetLabError: No lab can be built here.
     """
-    if name not in _RUNNERS:
-        raise ConfigError(f"unknown fault scenario {name!r}: {', '.join(SCENARIOS)}")
+    runners = _runners()
+    if name not in runners:
+        raise ConfigError(f"unknown fault scenario {name!r}: {', '.join(runners)}")
     res = FaultResult(name)
     t0 = time.monotonic()
     lab = NetLab.chain(list(ROBOTS)) if name == "chain" else NetLab.star(list(ROBOTS))
-    team = Team(lab, root / name, speed)
+    team = Team(lab, root / name, speed, options)
     try:
         with lab:
             try:
-                _RUNNERS[name](lab, team, res)
+                runners[name](lab, team, res)
             except FaultRunError as exc:
                 res.reason = str(exc)
             res.alive = not team.dead()
@@ -481,10 +491,13 @@ def register(sub: Any) -> None:
                        "partitions, a chain, kill -9, strangers and garbage (root)",
         description=__doc__)
     p.add_argument("--scenarios", default=",".join(SCENARIOS),
-                   help=f"comma-separated subset of {','.join(SCENARIOS)}")
+                   help=f"comma-separated subset of {','.join(_runners())} "
+                        f"(default: {','.join(SCENARIOS)})")
     p.add_argument("--speed", type=float, default=8.0, help="replay speed (default: 8)")
     p.add_argument("--out", type=Path, help="folder for the robots' outputs (default: temp)")
     p.add_argument("--json", type=Path, help="write the figures as JSON")
+    p.add_argument("--soak-minutes", type=float, default=30.0,
+                   help="length of the soak scenario's looped replay (default: 30)")
     p.set_defaults(func=_run)
 
 
@@ -496,13 +509,13 @@ def _run(args: argparse.Namespace) -> int:
 
     names = [n for n in args.scenarios.split(",") if n]
     for n in names:
-        if n not in SCENARIOS:
-            raise ConfigError(f"--scenarios: unknown {n!r} (use {', '.join(SCENARIOS)})")
+        if n not in _runners():
+            raise ConfigError(f"--scenarios: unknown {n!r} (use {', '.join(_runners())})")
     results = []
     with contextlib.ExitStack() as stack:
         root = args.out or Path(stack.enter_context(tempfile.TemporaryDirectory()))
         for n in names:
-            results.append(run_scenario(n, root, args.speed))
+            results.append(run_scenario(n, root, args.speed, soak_minutes=args.soak_minutes))
             r = results[-1]
             print(f"{n}: converged={r.converged} in {_s(r.converge_s)} {r.reason}", flush=True)
     table = Table(title="mrgs bench faults (3 robot processes, network namespaces)")
@@ -526,3 +539,4 @@ def _run(args: argparse.Namespace) -> int:
 
 def _s(v: float | None) -> str:
     return "-" if v is None else f"{v:.1f} s"
+

@@ -12,8 +12,8 @@ Source specs (``mrgs robot --source SPEC``):
   the known-pose mapper, a map every ``every`` scans; with ``run=(i, n)`` only robot run
   ``i`` of ``n`` disjoint runs of the log, in that run's own frame;
 * ``ros2:/topic``: a live ROS 2 topic over Zenoh (:mod:`mrgs.ros2`);
-* ``loop:SPEC``: a bag or log source replayed over and over, its stamps kept
-  increasing (a soak test's endless source).
+* ``loop:SPEC`` / ``loop<N>:SPEC``: a bag or log source replayed over and over
+  (forever, or N passes), its stamps kept increasing (a soak test's source).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ class SourceSpec:
     every: int = 25
     run: tuple[int, int] | None = None
     resolution: float = 0.05
-    loop: bool = False
+    loop: int = 0  # passes of a looped source (-1: forever; 0: not looped)
 
 
 def parse_source(spec: str, topic: str = "/map", every: int = 25,
@@ -65,11 +65,14 @@ def parse_source(spec: str, topic: str = "/map", every: int = 25,
         ConfigError: Unknown kind, missing file, or a bad run index.
     """
     kind, sep, rest = spec.partition(":")
-    if sep and kind == "loop":
+    if sep and kind.startswith("loop") and (kind[4:] == "" or kind[4:].isdigit()):
         inner = parse_source(rest, topic, every, run, resolution)
         if inner.kind == "ros2":
             raise ConfigError(f"cannot loop a live source: {spec!r}")
-        return replace(inner, loop=True)
+        passes = int(kind[4:]) if kind[4:] else -1
+        if passes == 0:
+            raise ConfigError(f"a looped source needs at least one pass: {spec!r}")
+        return replace(inner, loop=passes)
     if sep and kind in {"bag", "log", "ros2"}:
         target = rest
     else:
@@ -100,7 +103,7 @@ def load_source(spec: SourceSpec, frame_id: str = "map") -> Iterable[SourceMap]:
         ConfigError: A ``ros2`` spec (open it with :mod:`mrgs.ros2`).
     """
     if spec.loop:
-        return _Looped(replace(spec, loop=False), frame_id)
+        return _Looped(replace(spec, loop=0), frame_id, None if spec.loop < 0 else spec.loop)
     if spec.kind == "bag":
         return BagSource(spec.target, spec.topic)
     if spec.kind == "log":
@@ -163,11 +166,12 @@ class _LogSource:
 
 
 class _Looped:
-    def __init__(self, spec: SourceSpec, frame_id: str) -> None:
+    def __init__(self, spec: SourceSpec, frame_id: str, passes: int | None) -> None:
         self.inner = load_source(spec, frame_id)
+        self.passes = passes
 
     def __iter__(self) -> Iterator[SourceMap]:
-        return looped(self.inner)
+        return looped(self.inner, self.passes)
 
 
 def _log_maps(spec: SourceSpec, frame_id: str) -> Iterator[SourceMap]:
