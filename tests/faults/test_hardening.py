@@ -29,8 +29,14 @@ def test_an_unsigned_flood_of_invented_robots_leaves_no_state(
     assert res.extra["rejected_total"] >= 10_000
 
 
-def test_a_short_soak_stays_flat(netns_ok: None, tmp_path: Path) -> None:
-    """CI's version of the soak benchmark (the benchmark runs 30 minutes)."""
+def test_a_short_soak_keeps_memory_flat_and_status_bounded(netns_ok: None, tmp_path: Path
+                                                            ) -> None:
+    """CI's version of the soak benchmark (the benchmark runs 30 minutes; in one minute
+    the status's bounded tables are still filling, so only their bound is checked)."""
+    from mrgs.bench.faults_hardening import FLAT, STATUS_BOUND
+
     res = run_scenario("soak", tmp_path, soak_minutes=1.0)
     assert res.alive and res.converged, res.reason
     assert res.extra["samples"] >= 8
+    assert all(g is not None and g <= FLAT for g in res.extra["rss_growth"].values())
+    assert res.extra["status_max_bytes"] <= STATUS_BOUND

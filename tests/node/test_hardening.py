@@ -131,6 +131,7 @@ def test_a_blocked_map_publication_does_not_stall_the_loop(tmp_path: Path) -> No
             assert wait_for(lambda: node.status().source_done, 10)
             assert node.status().map_version == 4
             assert (tmp_path / "b" / "status.json").exists()
+            _Blocking.release.set()
     finally:
         _Blocking.release.set()
 

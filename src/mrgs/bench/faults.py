@@ -534,7 +534,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps([asdict(r) for r in results], indent=2, default=str))
-    return 0 if all(r.converged and r.alive for r in results) else 1
+    return 0 if all(r.converged and r.alive and r.extra.get("flat", True) for r in results) \
+        else 1
 
 
 def _s(v: float | None) -> str:
