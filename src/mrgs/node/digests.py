@@ -9,6 +9,7 @@ exactly that. It helps
 * when a teammate comes back from a partition (or restarts): a full digest (per-tile
   hashes), so a teammate holding an older version its owner no longer keeps asks for
   the differing tiles only (a new teammate asks for a keyframe itself);
+* after a restart that read the map back: a full digest at once;
 * otherwise, once every ``rare`` seconds (a summary), for a loss nothing else revealed.
 
 :class:`DigestSchedule` is a pure state machine; the node asks :meth:`due` each turn.
@@ -57,6 +58,11 @@ class DigestSchedule:
         """A teammate joined (or came back) at ``now``: a full digest is due soon."""
         if self._full_at is None:
             self._full_at = now + self.join_delay
+
+    def resumed(self) -> None:
+        """The map was read back after a restart: a full digest at once, so teammates
+        holding it confirm it (by hash) without a transfer."""
+        self._full_at = -math.inf
 
     def due(self, now: float, have_map: bool) -> DigestKind | None:
         """The digest to send now, or ``None``; marks it sent."""

@@ -1,8 +1,9 @@
 """Bytes this robot sends, by channel, and how much of them is framing.
 
 Every message the node hands to the transport (publications, query payloads, query
-replies) goes through :meth:`TrafficMeter.count`, which files it under a channel by the
-kind the message's header names:
+replies) goes through :meth:`TrafficMeter.count` (the node sees its transport through a
+:class:`MeteredTransport`), which files it under a channel by the kind the message's
+header names:
 
 * ``map``: keyframes and deltas of the robot's own map, as published;
 * ``pose``: pose messages;
@@ -19,9 +20,11 @@ from __future__ import annotations
 import threading
 from collections import Counter
 
+from mrgs.transport import Handle, QoS, Query, Reply, Transport
+from mrgs.transport.base import Declaration, Queryable
 from mrgs.wire.message import Kind, frame_overhead, peek_kind
 
-__all__ = ["CHANNELS", "TrafficMeter", "channel_of"]
+__all__ = ["CHANNELS", "MeteredTransport", "TrafficMeter", "channel_of"]
 
 CHANNELS = ("map", "pose", "status", "digest", "repair", "other")
 
@@ -75,3 +78,42 @@ class TrafficMeter:
         """Header and tag bytes of every message counted."""
         with self._lock:
             return self._overhead
+
+
+class MeteredTransport(Transport):
+    """``inner`` with every message it sends counted in ``meter`` (publications, query
+    payloads and queryable answers); counters and declarations are ``inner``'s own."""
+
+    def __init__(self, inner: Transport, meter: TrafficMeter) -> None:
+        super().__init__(inner.session_id)
+        self.inner = inner
+        self.meter = meter
+        self.stats = inner.stats
+
+    def _put(self, key: str, payload: bytes, qos: QoS) -> None:
+        self.inner._put(key, payload, qos)
+        self.meter.count(payload)
+
+    def _query(self, key_expr: str, payload: bytes, timeout: float) -> list[Reply]:
+        if payload:
+            self.meter.count(payload)
+        return self.inner._query(key_expr, payload, timeout)
+
+    def _declare(self, decl: Declaration) -> Handle:
+        if isinstance(decl, Queryable):
+            handler = decl.handler
+
+            def counted(query: Query) -> list[tuple[str, bytes]]:
+                answers = handler(query)
+                for _, data in answers:
+                    self.meter.count(data)
+                return answers
+
+            decl = Queryable(decl.key_expr, counted)
+        return self.inner._declare(decl)
+
+    def peers(self) -> list[str]:
+        return self.inner.peers()
+
+    def close(self) -> None:
+        self.inner.close()
