@@ -7,7 +7,7 @@ import pytest
 
 def test_the_nodes_no_map_hash_is_a_valid_wire_hash() -> None:
     """The late-join keyframe request must decode (it carried 16 zero bytes, not 8)."""
-    from mrgs.node.robot import _NO_HASH
+    from mrgs.node.stream import _NO_HASH
     from mrgs.wire import Endpoint
     from mrgs.wire.message import Request, RequestMode
 

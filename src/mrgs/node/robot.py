@@ -7,8 +7,9 @@ The node is composed per mode (seed §4.1.1, Fig. 4.3):
 * ``distributed``: everything.
 
 Parts, each in its own module: :class:`~mrgs.node.ingress.Ingress` (the loop's
-bounded, trust-separated inputs), :class:`~mrgs.node.sender.Sender` (maps and requests
-published off the loop), :class:`~mrgs.node.pull.Puller` (catch-up queries),
+bounded, trust-separated inputs), :class:`~mrgs.node.stream.MapStream` (the data
+interface: dam, publisher, teammates' maps, with :class:`~mrgs.node.sender.Sender` lanes
+publishing off the loop and :class:`~mrgs.node.pull.Puller` catch-up queries),
 :class:`~mrgs.node.book.StatusBook` (what the status reports),
 :class:`~mrgs.node.outputs.MapWriter` (files), :class:`~mrgs.node.store.StateStore`
 (what a restart reads back) and :class:`~mrgs.node.fusion_worker.FusionWorker` (the
@@ -35,39 +36,29 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 
-import lz4.block
-
 from mrgs.dam import MapDam
-from mrgs.errors import DataError, MrgsError, WireError
+from mrgs.errors import MrgsError
 from mrgs.geometry import Pose2
-from mrgs.grid import OccupancyGrid
-from mrgs.node.book import StatusBook, tree_version, untree_version
+from mrgs.node.book import StatusBook, untree_version
 from mrgs.node.config import MODES, NodeConfig
 from mrgs.node.fusion_worker import FusionResult, FusionWorker
 from mrgs.node.ingress import Event, Ingress
 from mrgs.node.outputs import MapWriter
-from mrgs.node.pull import Puller
-from mrgs.node.sender import Sender
 from mrgs.node.sources import SourceMap, replay
 from mrgs.node.store import StateStore
-from mrgs.status import CompleteStatus, CompressionStatus, RobotStatus, pose_dict
-from mrgs.transport import MAP_QOS, Handle, QoS, Query, Sample, Transport
-from mrgs.transport.base import Congestion, Priority, channel_of
+from mrgs.node.stream import MapStream
+from mrgs.status import CompleteStatus, RobotStatus, pose_dict
+from mrgs.transport import Handle, QoS, Sample, Transport
+from mrgs.transport.base import Congestion, Priority
 from mrgs.tree import MergeTree
 from mrgs.wire import Endpoint, MapPublisher, TeamMaps, new_epoch
-from mrgs.wire.message import HASH_BYTES, Kind, Request, RequestMode, StatusBody, Verified
-from mrgs.wire.team import read_status
+from mrgs.wire.message import StatusBody
 
 __all__ = ["MODES", "NodeConfig", "Periodic", "RobotNode"]
 
 log = logging.getLogger(__name__)
 
 _STATUS_QOS = QoS(reliable=True, congestion=Congestion.DROP, priority=Priority.DATA_LOW)
-_POSE_QOS = QoS(reliable=False, congestion=Congestion.DROP, priority=Priority.INTERACTIVE_LOW,
-                express=True)
-_CTRL_QOS = QoS(reliable=True, congestion=Congestion.BLOCK, priority=Priority.DATA_HIGH,
-                express=True)
-_NO_HASH = bytes(HASH_BYTES)  # "no map held" (the wire decoder checks the length)
 
 
 @dataclass
@@ -105,40 +96,49 @@ class RobotNode:
         self.transport = transport
         self.source = source if cfg.mode != "central" else None
         self.endpoint = Endpoint(cfg.robot_id, cfg.key, new_epoch(cfg.state_dir, clock))
-        self.publisher = MapPublisher(self.endpoint, cfg.stream) if cfg.maps_own else None
-        self.team = TeamMaps(self.endpoint, self.publisher)
-        self.dam = MapDam(cfg.dam)
         self.ingress = Ingress(per_sender=cfg.per_sender, local_max=cfg.local_queue)
         self.book = StatusBook(cfg.robot_id)
         self.store = None if cfg.state_dir is None else StateStore(cfg.state_dir)
         self.writer = None if cfg.out is None else MapWriter(cfg.out, cfg.write_interval)
         self.stop_event = threading.Event()
-        self._team_lock = threading.RLock()
-        self._prefix = f"mrgs/{cfg.team}"
-        self._me = f"{self._prefix}/{cfg.robot_id}"
-        self._compression = CompressionStatus()
         self._source_done = self.source is None
-        self._pose: Pose2 | None = None
         self._started = time.time()
-        self._stamp_at: tuple[float, float] | None = None  # (map stamp, monotonic) last
-        self._held: dict[str, tuple[int, int]] = {}   # robot -> (epoch, version) fused
         self._handles: list[Handle] = []
-        self._senders: dict[str, Sender] = {}
-        self._puller: Puller | None = None
         self.worker = self._fusion_worker() if cfg.fuses else None
+        self.stream = MapStream(cfg, self.endpoint, transport, self.ingress, self.book,
+                                None if self.worker is None else self.worker.submit)
         #: Called on the fusion thread with each new result and every placed robot's
         #: pose in the complete map (for example to publish them to ROS 2).
         self.listeners: list[Callable[[FusionResult, dict[str, Pose2]], None]] = []
+        st = self.stream
         #: The node loop's periodic tasks, run after every input (or 50 ms idle).
         self.periodic: list[Periodic] = [
-            Periodic("dam", 0.1, self._tick_dam),
-            Periodic("digest", 0.1, self._tick_digest),
-            Periodic("pose", cfg.pose_interval, self._send_pose),
+            Periodic("dam", 0.1, st.tick_dam),
+            Periodic("digest", 0.1, st.tick_digest),
+            Periodic("pose", cfg.pose_interval, st.send_pose),
             Periodic("files", cfg.write_interval, lambda now: self._write_files()),
             Periodic("state", cfg.write_interval, lambda now: self._save_state()),
             Periodic("status", cfg.status_interval, lambda now: self._report()),
         ]
-        self._resume()
+        if self.store is not None and cfg.resume:
+            resumed = st.resume(self.store)
+            if resumed:
+                log.info("resumed %s from %s", resumed, self.store.folder)
+
+    @property
+    def publisher(self) -> MapPublisher | None:
+        """This robot's map publisher (``None`` for a central robot)."""
+        return self.stream.publisher
+
+    @property
+    def team(self) -> TeamMaps:
+        """The teammates' maps."""
+        return self.stream.team
+
+    @property
+    def dam(self) -> MapDam:
+        """The map dam."""
+        return self.stream.dam
 
     @property
     def maps_own(self) -> bool:
@@ -165,37 +165,12 @@ class RobotNode:
         )
         return FusionWorker(tree, ref, self._on_fusion)
 
-    def _resume(self) -> None:
-        """Read back the last maps of an earlier run with the same ``--out``."""
-        if self.store is None or not self.cfg.resume:
-            return
-        held = self.store.load()
-        own = held.pop(self.cfg.robot_id, None)
-        if own is not None and self.publisher is not None:
-            self.publisher.resume(own)
-            current = self.publisher.current
-            assert current is not None
-            self.dam.resume(current, own.pose)
-            self._pose = own.pose
-            if self.worker is not None:
-                self.worker.submit(self.cfg.robot_id, current,
-                                   tree_version(self.endpoint.epoch, own.version))
-        for h in held.values():
-            self.team.restore(h)
-            self._maybe_fuse(h.robot_id)
-        if held or own is not None:
-            log.info("resumed %s from %s", sorted([*held, *([own.robot_id] if own else [])]),
-                     self.store.folder)
-
     # ------------------------------------------------------------------ lifecycle
 
     def run(self, duration: float | None = None) -> None:
         """Run until :attr:`stop_event` is set (or ``duration`` seconds pass)."""
         self._declare()
-        t = self.transport
-        self._senders = {n: Sender(t, n, self.ingress.dropped) for n in ("map", "ctrl")}
-        if self.fuses:
-            self._puller = Puller(self._pull, lambda r: r in self.team.receivers)
+        self.stream.start()
         if self.worker is not None:
             self.worker.start()
         replayer = None
@@ -217,7 +192,7 @@ class RobotNode:
             self._shutdown(replayer)
 
     def _declare(self) -> None:
-        t, p = self.transport, self._prefix
+        t, p = self.transport, self.stream.prefix
         self._handles += [
             t.declare_token(f"{p}/alive/{self.cfg.robot_id}"),
             t.subscribe_liveliness(f"{p}/alive/*", self._on_join, self._on_leave),
@@ -229,20 +204,18 @@ class RobotNode:
             self._handles += [t.subscribe(f"{p}/*/{c}", self._on_sample)
                               for c in ("map", "pose", "digest")]
         if self.publisher is not None:
-            self._handles.append(t.declare_queryable(f"{self._me}/map/**", self._on_query))
+            self._handles.append(t.declare_queryable(f"{self.stream.me}/map/**",
+                                                     self.stream.on_query))
 
     def _shutdown(self, replayer: threading.Thread | None) -> None:
         self.stop_event.set()
         self.ingress.close()
         if replayer is not None:
             replayer.join(5)
-        if self._puller is not None:
-            self._puller.close()
         if self.worker is not None:
             self.worker.wait_idle(30)
             self.worker.stop()
-        for s in self._senders.values():
-            s.close()
+        self.stream.stop()
         self._write_files(force=True)
         self._save_state()
         self._report(final=True)
@@ -269,18 +242,8 @@ class RobotNode:
         finally:
             self.ingress.done()
 
-    def _admit(self, key: str, payload: bytes) -> None:
-        """Transport thread: check the signature; queue only what verified."""
-        if key.startswith(self._me + "/"):
-            self.book.echo(channel_of(key), len(payload))  # our own, echoed by a wildcard
-            return
-        v = self.team.admit(payload)
-        if v is not None:
-            self.book.heard(v.robot_id, len(payload), time.time())
-            self.ingress.remote(v)
-
     def _on_sample(self, sample: Sample) -> None:
-        self._admit(sample.key, sample.payload)
+        self.stream.admit(sample.key, sample.payload)
 
     def _on_join(self, key: str) -> None:
         self.ingress.control("join", key)
@@ -288,148 +251,23 @@ class RobotNode:
     def _on_leave(self, key: str) -> None:
         self.ingress.control("leave", key)
 
-    def _on_query(self, query: Query) -> list[tuple[str, bytes]]:
-        """A teammate's keyframe / repair request, answered with our messages."""
-        with self._team_lock:
-            replies = self.team.receive(query.payload, time.monotonic())
-        # Zenoh only takes replies on keys that match the query (``.../map/sync``).
-        key = query.key_expr if "*" not in query.key_expr else f"{self._me}/map/sync"
-        return [(key, r) for r in replies]
-
     # ------------------------------------------------------------------ handling
 
     def _handle(self, ev: Event) -> None:
         if ev.kind == "local" and ev.local is not None:
-            self._local(ev.local)
+            self.stream.local(ev.local)
         elif ev.kind == "remote" and ev.remote is not None:
-            self._remote(ev.remote)
+            self.stream.remote(ev.remote)
         elif ev.kind in ("join", "leave"):
             robot = ev.key.rsplit("/", 1)[-1]
             self.book.liveliness(robot, ev.kind == "join")
-            if ev.kind == "join" and robot != self.cfg.robot_id and self._puller is not None:
-                self._puller.want(robot)
+            if ev.kind == "join":
+                self.stream.want(robot)
         elif ev.kind == "done":
-            if self.publisher is not None:
-                out = self.dam.flush()
-                if out is not None:
-                    self._publish_map(out.grid, out.stamp, out.pose)
+            self.stream.flush()
             self._source_done = True
 
-    def _local(self, item: SourceMap) -> None:
-        if item.pose is not None:
-            self._pose = item.pose
-        self._stamp_at = (item.stamp, time.monotonic())
-        out = self.dam.offer(item.grid, item.pose, item.stamp)
-        if out is not None:
-            self._publish_map(out.grid, out.stamp, out.pose)
-
-    def _publish_map(self, grid: OccupancyGrid, stamp: float, pose: Pose2 | None) -> None:
-        assert self.publisher is not None
-        with self._team_lock:
-            msgs = self.publisher.publish(grid, stamp, pose, now=time.monotonic())
-            current = self.publisher.current
-            version = self.publisher.version
-        for m in msgs:
-            self._senders["map"].send(f"{self._me}/map", m, MAP_QOS)
-        self.book.published(self.endpoint.epoch, version, time.time())
-        c = self._compression
-        c.raw_bytes += grid.width * grid.height
-        c.seed_bytes += len(lz4.block.compress(grid.data.tobytes(), store_size=False))
-        c.sent_bytes += sum(len(m) for m in msgs)
-        if self.worker is not None and current is not None:
-            self.worker.submit(self.cfg.robot_id, current,
-                               tree_version(self.endpoint.epoch, version))
-
-    def _remote(self, v: Verified) -> None:
-        msg = self.team.open(v)   # the body: pure, outside the lock
-        if msg is None:
-            return
-        if isinstance(msg.body, StatusBody):
-            try:
-                self.book.mode(msg.robot_id, read_status(msg).mode)
-            except WireError as exc:
-                self.team.rejected.count(exc.reason)
-            except DataError:
-                self.team.rejected.count("bad_status")
-            return
-        with self._team_lock:
-            out = self.team.apply(msg, time.monotonic())
-        for data in out:
-            kind = data[5] if len(data) > 5 else -1
-            if kind == Kind.REQUEST:
-                self._senders["ctrl"].send(f"{self._me}/req", data, _CTRL_QOS)
-            else:
-                self._senders["map"].send(f"{self._me}/map", data, MAP_QOS)
-        self._maybe_fuse(msg.robot_id)
-
-    def _maybe_fuse(self, robot: str) -> None:
-        if self.worker is None or robot == self.cfg.robot_id:
-            return
-        with self._team_lock:
-            state = self.team.get(robot)
-        if state is None or state.map is None or not state.synced:
-            return
-        held = (state.epoch, state.version)
-        if self._held.get(robot) == held:
-            return
-        self._held[robot] = held
-        self.worker.submit(robot, state.map, tree_version(state.epoch, state.version))
-
-    def _pull(self, robot: str) -> None:
-        """Ask a (re)joining teammate's queryable for what we miss of its map.
-
-        A robot whose map we hold (back from a partition, or from an earlier run) is
-        asked for the changes since that version, by hash, which its publisher answers
-        with a delta when it still has that version; otherwise for a keyframe.
-        """
-        with self._team_lock:
-            state = self.team.get(robot)
-            rx = self.team.receivers.get(robot)
-            if state is not None and rx is not None and rx.cells is not None:
-                req = Request(robot, rx.epoch or 0, RequestMode.SINCE, rx.version, rx.hash)
-            else:
-                req = Request(robot, 0 if state is None else state.epoch,
-                              RequestMode.KEYFRAME, 0, _NO_HASH)
-            payload = self.endpoint.seal(0, time.time(), req)
-        replies = self.transport.get(f"{self._prefix}/{robot}/map/sync", payload,
-                                     timeout=self.cfg.join_timeout)
-        for r in replies:
-            self._admit(r.key, r.payload)
-
-    # ------------------------------------------------------------------ periodic
-
-    def _tick_dam(self, now: float) -> None:
-        """Let a map held back by the dam out once its interval passed (a live source's
-        last map has no successor to carry it)."""
-        if self.publisher is None or self._stamp_at is None:
-            return
-        stamp, at = self._stamp_at
-        rate = self.cfg.speed if self.cfg.speed > 0 else 1.0
-        out = self.dam.tick(stamp + (now - at) * rate)
-        if out is not None:
-            self._publish_map(out.grid, out.stamp, out.pose)
-
-    def _tick_digest(self, now: float) -> None:
-        if self.publisher is None:
-            return
-        with self._team_lock:
-            digests = self.publisher.tick(now)
-        for d in digests:
-            self._send(f"{self._me}/digest", d, _POSE_QOS)
-
-    def _send_pose(self, now: float) -> None:
-        if self.publisher is None or self._pose is None:
-            return
-        with self._team_lock:
-            msg = self.publisher.pose_message(self._pose, time.time())
-        self._send(f"{self._me}/pose", msg, _POSE_QOS)
-
-    def _send(self, key: str, data: bytes, qos: QoS) -> None:
-        """Publish a small DROP message from the loop (it never blocks)."""
-        try:
-            self.transport.publish(key, data, qos=qos)
-        except MrgsError as exc:
-            log.warning("publish on %s failed: %s", key, exc)
+    # ------------------------------------------------------------------ outputs
 
     def _write_files(self, force: bool = False) -> None:
         if self.writer is None:
@@ -443,17 +281,10 @@ class RobotNode:
             self.book.set_complete_path(path)
 
     def _save_state(self) -> None:
-        """Persist our map and every teammate's map held (the unchanged ones skipped)."""
         if self.store is None:
             return
-        with self._team_lock:
-            held = [rx.held() for rx in self.team.receivers.values()]
-            if self.publisher is not None:
-                held.append(self.publisher.held())
         try:
-            for h in held:
-                if h is not None:
-                    self.store.save(h)
+            self.stream.save(self.store)
         except OSError as exc:
             log.warning("state not saved to %s: %s", self.store.folder, exc)
 
@@ -465,9 +296,9 @@ class RobotNode:
         own_poses: dict[str, Pose2] = {}
         poses: dict[str, dict[str, float]] = {}
         for r, t in c.transforms.items():
-            with self._team_lock:
+            with self.stream.lock:
                 other = self.team.get(r)
-            pose = self._pose if r == self.cfg.robot_id else (
+            pose = self.stream.pose if r == self.cfg.robot_id else (
                 None if other is None else other.pose)
             if pose is not None:
                 own_poses[r] = pose
@@ -497,7 +328,7 @@ class RobotNode:
         """A snapshot of everything this robot reports (reading it changes nothing)."""
         snap = self.transport.stats.snapshot()
         book = self.book
-        with self._team_lock:
+        with self.stream.lock:
             maps = self.team.maps()
             version = None if self.publisher is None else self.publisher.version
             rejected = self.team.rejected.as_dict()
@@ -508,12 +339,12 @@ class RobotNode:
             robot=self.cfg.robot_id, team=self.cfg.team, mode=self.cfg.mode,
             epoch=self.endpoint.epoch, time=time.time(), started=self._started,
             source_done=self._source_done, map_version=version,
-            pose=None if self._pose is None else pose_dict(self._pose),
+            pose=None if self.stream.pose is None else pose_dict(self.stream.pose),
             bytes_sent=snap.bytes_sent, bytes_received=book.received(snap),
             messages_sent=snap.messages_sent, messages_received=snap.messages_received,
             received_by_channel=book.received_by_channel(snap),
             rejected=rejected, peers=book.peers(maps),
-            compression=replace(self._compression),
+            compression=replace(self.stream.compression),
             fusion=book.fusion_log(),
             fusions_total=0 if self.worker is None else self.worker.fusions_total,
             complete=None if book.complete is None else replace(book.complete),
@@ -536,7 +367,7 @@ class RobotNode:
             # stays in status.json.
             lean = replace(st, history=[], published={}, included_at={},
                            fusion=st.fusion[-10:])
-            with self._team_lock:
+            with self.stream.lock:
                 data = self.endpoint.seal(st.map_version or 0, st.time,
                                           StatusBody(lean.to_wire()))
-            self._send(f"{self._me}/status", data, _STATUS_QOS)
+            self.stream.send(f"{self.stream.me}/status", data, _STATUS_QOS)
