@@ -16,6 +16,9 @@ injects one fault and waits (bounded) for the team to converge
   impersonates a teammate with a wrong key.
 - ``garbage``: a raw Zenoh session capturing real messages and publishing random
   bytes, bit-flipped, truncated and replayed copies on the team's keys.
+- ``clock-back``, ``flood``, ``soak`` (not in the default set): a restart with the clock
+  set back, an unsigned flood under invented names, a looped 30-minute replay; see
+  :mod:`mrgs.bench.faults_hardening`.
 
 Figures per scenario: time to converge after the fault (or replay) ends; for the
 partition, every byte the healed robot received until convergence (status and pose
