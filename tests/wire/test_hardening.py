@@ -210,3 +210,19 @@ def test_a_status_must_be_signed_by_the_robot_it_describes() -> None:
     with pytest.raises(WireError) as info:
         read_status(_status_message("r1", "r2"))
     assert info.value.reason == "status_robot_mismatch"
+
+
+def test_a_map_sealed_before_hundreds_of_poses_is_still_taken(
+        make_map: Callable[..., OccupancyGrid]) -> None:
+    """Maps wait in a sender lane while later-sealed poses and statuses go out first."""
+    from mrgs.geometry import Pose2
+
+    alpha = Endpoint("alpha", KEY, epoch=10)
+    pub, team = MapPublisher(alpha, CFG), TeamMaps(Endpoint("bravo", KEY, epoch=20))
+    (keyframe,) = pub.publish(make_map(2), 0.0)
+    for i in range(500):
+        team.receive(pub.pose_message(Pose2(0.0, 0.0, 0.0), float(i)))
+    team.receive(keyframe)
+    assert team.rejected.get("replay", 0) == 0
+    state = team.get("alpha")
+    assert state is not None and state.version == 1 and state.map is not None

@@ -116,11 +116,13 @@ class TeamMaps:
         endpoint: This robot's endpoint (verifies incoming, seals requests).
         publisher: This robot's publisher, which answers requests addressed to it.
         request_interval: Minimum seconds between two repair requests to one robot.
-        replay_window: Tolerated reordering, in sequence numbers.
+        replay_window: Tolerated reordering, in sequence numbers (a robot's maps wait in
+            its sender lane while its poses and statuses, sealed later, go out: under a
+            partition that is minutes of sequence numbers).
     """
 
     def __init__(self, endpoint: Endpoint, publisher: MapPublisher | None = None,
-                 request_interval: float = 1.0, replay_window: int = 64) -> None:
+                 request_interval: float = 1.0, replay_window: int = 1024) -> None:
         self.endpoint = endpoint
         self.publisher = publisher
         self.request_interval = request_interval
