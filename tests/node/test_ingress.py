@@ -34,7 +34,9 @@ def test_done_survives_a_flood_and_comes_after_the_last_local_map() -> None:
     kinds = []
     while (ev := ing.get(0.0)) is not None:
         kinds.append(ev.kind)
-    assert kinds.count("done") == 1 and kinds[-1] == "done"
+    # done right after the last local map, not behind the teammate's queue
+    assert kinds[:2] == ["local", "done"]
+    assert kinds.count("done") == 1
     assert kinds.count("local") == 1 and kinds.count("remote") == 64
     assert ing.dropped["remote"] == 10_000 - 64
 

@@ -9,8 +9,8 @@
   dropped first, served round-robin, so a chatty (or replaying) teammate cannot starve
   the others. Unsigned input never gets here: it is rejected on the transport thread.
 
-:meth:`Ingress.get` serves control first, then alternates local and remote, and hands
-out ``done`` only after the last local map.
+:meth:`Ingress.get` serves control first, then ``done`` once the last local map was
+taken (whatever teammates still have queued), then alternates local and remote.
 """
 
 from __future__ import annotations
@@ -130,6 +130,9 @@ class Ingress:
         if self._control:
             key, kind = self._control.popitem(last=False)
             return Event(kind, key)
+        if self._done and not self._local:   # not behind a busy stream of teammates
+            self._done = False
+            return Event("done")
         take_local = bool(self._local) and (self._local_turn or not self._remote)
         if self._remote and not take_local:
             self._local_turn = True
@@ -142,9 +145,6 @@ class Ingress:
         if take_local:
             self._local_turn = False
             return Event("local", local=self._local.popleft())
-        if self._done:
-            self._done = False
-            return Event("done")
         return None
 
     def pending(self) -> int:
