@@ -1,8 +1,8 @@
 """What a robot reports about itself: ``status.json``, the status message, the dashboard feed.
 
 One :class:`RobotStatus` per robot, serialised as JSON. The robot node writes it to
-``<out>/status.json`` and publishes it (signed) on ``mrgs/<team>/<robot>/status``; the
-dashboard and ``mrgs mission`` read it. Every field has a default so that older or newer
+``<out>/status.json`` and answers (signed) queries for it on ``mrgs/<team>/<robot>/status``;
+the dashboard and ``mrgs mission`` read it. Every field has a default so that older or newer
 readers can parse what they understand (:meth:`RobotStatus.from_dict` ignores unknown keys).
 """
 
@@ -24,10 +24,35 @@ __all__ = [
     "PeerStatus",
     "RobotStatus",
     "SamplePoint",
+    "parse_tag",
     "pose_dict",
+    "version_tag",
 ]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Entries kept in ``published`` and per robot in ``included_at``.
+MAX_TAGS = 256
+
+
+def version_tag(epoch: int, version: int) -> str:
+    """``"<epoch>:<version>"``: a map version that stays unique across restarts."""
+    return f"{epoch}:{version}"
+
+
+def parse_tag(tag: str) -> tuple[int, int]:
+    """``(epoch, version)`` of a :func:`version_tag` (a bare version: epoch 0).
+
+    Epochs only grow (:func:`mrgs.wire.new_epoch`), so tuples compare in publication
+    order.
+
+    Raises:
+        DataError: Not a version tag.
+    """
+    epoch, sep, version = tag.rpartition(":")
+    try:
+        return (int(epoch) if sep else 0, int(version))
+    except ValueError:
+        raise DataError(f"not a map version tag: {tag!r}") from None
 
 
 def pose_dict(p: Pose2) -> dict[str, float]:
@@ -82,12 +107,14 @@ class CompleteStatus:
     unplaced: list[str] = field(default_factory=list)
     transforms: dict[str, dict[str, float]] = field(default_factory=dict)  # robot map -> complete
     poses: dict[str, dict[str, float]] = field(default_factory=dict)       # base_link in complete
+    pose_stamps: dict[str, float] = field(default_factory=dict)  # robot -> stamp of its pose
     width: int = 0
     height: int = 0
     resolution: float = 0.0
     origin: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     path: str = ""                  # YAML of the last written complete map, if any
     included: dict[str, int] = field(default_factory=dict)  # robot -> map version included
+    included_epochs: dict[str, int] = field(default_factory=dict)  # robot -> its epoch
 
 
 @dataclass
@@ -118,6 +145,10 @@ class RobotStatus:
     messages_received: int = 0
     # bytes received from teammates per channel (map, digest, pose, req, status, ...)
     received_by_channel: dict[str, int] = field(default_factory=dict)
+    # bytes sent per channel (map, pose, status, digest, repair, other; sums to bytes_sent)
+    bytes_sent_by_channel: dict[str, int] = field(default_factory=dict)
+    overhead_bytes: int = 0          # header and tag bytes of the messages sent
+    pose_latency: list[float] = field(default_factory=list)  # teammates' poses: arrival - stamp
     rejected: dict[str, int] = field(default_factory=dict)
     peers: dict[str, PeerStatus] = field(default_factory=dict)
     compression: CompressionStatus = field(default_factory=CompressionStatus)
@@ -125,9 +156,12 @@ class RobotStatus:
     fusions_total: int = 0
     complete: CompleteStatus | None = None
     versions_held: dict[str, int] = field(default_factory=dict)
-    published: dict[str, float] = field(default_factory=dict)  # own map version -> wall time
-    # robot -> {map version: wall time it first entered our complete map}
+    # own version tag (version_tag) -> wall time; the last MAX_TAGS
+    published: dict[str, float] = field(default_factory=dict)
+    # robot -> {version tag: wall time it first entered our complete map}; the last MAX_TAGS
     included_at: dict[str, dict[str, float]] = field(default_factory=dict)
+    # inputs dropped before handling, by queue (bounded: see mrgs.node.ingress)
+    dropped: dict[str, int] = field(default_factory=dict)
     history: list[SamplePoint] = field(default_factory=list)
     schema: int = SCHEMA_VERSION
 

@@ -58,6 +58,10 @@ def register(sub: Any) -> None:
                         "relay between two links (a chain A-B-C; repeatable)")
     p.add_argument("--reference", help="robot whose frame is the complete map's")
     p.add_argument("--method", default="auto", help="alignment method (default: auto)")
+    p.add_argument("--pose-rate", type=number(float, 0), default=2.0,
+                   help="most pose messages per second (default: 2; 0 = none)")
+    p.add_argument("--pose-heartbeat", type=number(float, 0, above=True), default=5.0,
+                   help="send the pose at least every this many seconds (default: 5)")
     p.add_argument("--duration", type=number(float, 0, above=True),
                    help="stop after this many seconds")
     p.add_argument("--dashboard", action="store_true",
@@ -133,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``mrgs robot``."""
     from mrgs.identity import check_robot_id, default_robot_id
     from mrgs.node.launch import StopSignals, watch_parent
+    from mrgs.node.poses import PosePolicy
     from mrgs.node.robot import NodeConfig, RobotNode
     from mrgs.node.sources import load_source, parse_source
     from mrgs.transport import ZenohOptions, ZenohTransport
@@ -162,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
         robot_id=robot_id, team=args.team, key=key, mode=args.mode, out=args.out,
         speed=0.0 if live else args.speed, reference=args.reference, method=args.method,
         dam=dam, stream=stream,
+        poses=PosePolicy(rate=args.pose_rate, heartbeat=args.pose_heartbeat),
     )
     options = ZenohOptions(listen=tuple(args.listen), connect=tuple(args.connect),
                            multicast_scouting=not args.no_multicast,
@@ -195,18 +201,26 @@ def _ros2_options(args: argparse.Namespace) -> Any:
 
 
 def _publish_to_ros2(node: Any, args: argparse.Namespace) -> Callable[[], None]:
-    """Publish every new complete map, alignments and poses to ROS 2; returns a closer."""
+    """Publish every new complete map and its alignments to ROS 2, and the team's poses
+    at the pose rate stamped with their own time; returns a closer."""
     from mrgs.node.fusion_worker import FusionResult
     from mrgs.ros2 import Ros2MapPublisher, open_session
+    from mrgs.ros2.periodic import PeriodicTf
 
     pub = Ros2MapPublisher(open_session(_ros2_options(args)), domain_id=args.ros2_domain,
                            own_session=True)
 
     def on_result(res: FusionResult, poses: dict[str, Pose2]) -> None:
-        pub.publish_team(res.complete.grid, dict(res.complete.transforms), dict(poses))
+        pub.publish_team(res.complete.grid, dict(res.complete.transforms), {})
 
     node.listeners.append(on_result)
-    return pub.close
+    tf = PeriodicTf(pub, lambda: node.team_poses_now()[1], rate=node.cfg.poses.rate).start()
+
+    def close() -> None:
+        tf.close()
+        pub.close()
+
+    return close
 
 
 def _serve_dashboard(transport: Any, team: str, key: bytes, port: int) -> Callable[[], None]:

@@ -27,6 +27,7 @@ from typing import Any
 
 from mrgs.dashboard.records import LinkRecord, RobotRecord
 from mrgs.dashboard.rows import fusion_row, link_row, plot_rows, robot_row
+from mrgs.dashboard.traffic import traffic_view
 from mrgs.dashboard.views import MapMarker, MapView, MapViews, ViewKey
 from mrgs.errors import ConfigError
 from mrgs.grid import OccupancyGrid
@@ -230,6 +231,8 @@ class DashboardState:
                 "plots": {n: plot_rows(r, history) for n, r in robots},
                 "fusion": sorted(self._fusion.values(), key=lambda f: -float(f["time"])),
                 "views": [list(v) for v in self.views()],
+                "traffic": traffic_view(r.status for _, r in sorted(self._robots.items())
+                                        if r.status is not None),
             }
 
 

@@ -1,25 +1,32 @@
 """Where a robot's local maps come from: a bag, a CARMEN log, or a live ROS 2 topic.
 
 A source is an iterable of :class:`SourceMap` — a local map as a SLAM node would publish
-it, with the robot's pose (map -> base_link) when known. :func:`replay` paces any source
-in (scaled) real time by the maps' stamps.
+it, with the robot's pose (map -> base_link) when known — interleaved in stamp order with
+:class:`SourcePose` items, the robot's pose at the rate its source has it (tf in a bag,
+every scan of a CARMEN log, ``/tf`` of a live ROS 2 robot). :func:`replay` paces any
+source in (scaled) real time by the items' stamps.
 
 Source specs (``mrgs robot --source SPEC``):
 
 * ``PATH.bag`` / ``PATH.db3`` / ``PATH.mcap`` / a rosbag2 folder, or ``bag:PATH``:
-  every ``/map`` (``--topic``) message of the bag, pose from ``/tf``;
+  every ``/map`` (``--topic``) message of the bag, pose from ``/tf`` (with the map, and
+  as a stream at the robot's tf rate, at most :data:`POSE_RATE` per second);
 * ``log:PATH`` or a CARMEN file (``.log``, ``.clf``, ``.gz``, ``.bz2``): scans through
-  the known-pose mapper, a map every ``every`` scans; with ``run=(i, n)`` only robot run
-  ``i`` of ``n`` disjoint runs of the log, in that run's own frame;
-* ``ros2:/topic``: a live ROS 2 topic over Zenoh (:mod:`mrgs.ros2`).
+  the known-pose mapper, a map every ``every`` scans, and every scan's pose; with
+  ``run=(i, n)`` only robot run ``i`` of ``n`` disjoint runs of the log, in that run's
+  own frame;
+* ``ros2:/topic``: a live ROS 2 topic over Zenoh (:mod:`mrgs.ros2`);
+* ``loop:SPEC`` / ``loop<N>:SPEC``: a bag or log source replayed over and over
+  (forever, or N passes), its stamps kept increasing (a soak test's source).
 """
 
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -27,10 +34,13 @@ from mrgs.errors import ConfigError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 
-__all__ = ["SourceMap", "SourceSpec", "load_source", "parse_source", "replay"]
+__all__ = ["POSE_RATE", "BagSource", "SourceItem", "SourceMap", "SourcePose", "SourceSpec",
+           "load_source", "looped", "merge_poses", "parse_source", "replay"]
 
 _BAG_SUFFIXES = {".bag", ".db3", ".mcap"}
 _LOG_SUFFIXES = {".log", ".clf", ".gz", ".bz2", ".carmen"}
+#: Most poses per second a recorded source yields (the node sends far fewer).
+POSE_RATE = 20.0
 
 
 class SourceMap(NamedTuple):
@@ -39,6 +49,16 @@ class SourceMap(NamedTuple):
     stamp: float
     grid: OccupancyGrid
     pose: Pose2 | None
+
+
+class SourcePose(NamedTuple):
+    """The robot's pose (map -> base_link) at ``stamp``, between maps."""
+
+    stamp: float
+    pose: Pose2
+
+
+SourceItem = SourceMap | SourcePose
 
 
 @dataclass(frozen=True)
@@ -51,6 +71,7 @@ class SourceSpec:
     every: int = 25
     run: tuple[int, int] | None = None
     resolution: float = 0.05
+    loop: int = 0  # passes of a looped source (-1: forever; 0: not looped)
 
 
 def parse_source(spec: str, topic: str = "/map", every: int = 25,
@@ -61,6 +82,14 @@ def parse_source(spec: str, topic: str = "/map", every: int = 25,
         ConfigError: Unknown kind, missing file, or a bad run index.
     """
     kind, sep, rest = spec.partition(":")
+    if sep and kind.startswith("loop") and (kind[4:] == "" or kind[4:].isdigit()):
+        inner = parse_source(rest, topic, every, run, resolution)
+        if inner.kind == "ros2":
+            raise ConfigError(f"cannot loop a live source: {spec!r}")
+        passes = int(kind[4:]) if kind[4:] else -1
+        if passes == 0:
+            raise ConfigError(f"a looped source needs at least one pass: {spec!r}")
+        return replace(inner, loop=passes)
     if sep and kind in {"bag", "log", "ros2"}:
         target = rest
     else:
@@ -84,22 +113,117 @@ def parse_source(spec: str, topic: str = "/map", every: int = 25,
     return SourceSpec(kind, target, topic, every, run, resolution)
 
 
-def load_source(spec: SourceSpec, frame_id: str = "map") -> Iterable[SourceMap]:
-    """The maps of a bag or log source, in order.
+def load_source(spec: SourceSpec, frame_id: str = "map", robot_frame: str = "base_link"
+                ) -> Iterable[SourceItem]:
+    """The maps of a bag or log source, and the robot's poses between them, in order.
 
     Raises:
         ConfigError: A ``ros2`` spec (open it with :mod:`mrgs.ros2`).
     """
+    if spec.loop:
+        return _Looped(replace(spec, loop=0), frame_id, None if spec.loop < 0 else spec.loop)
     if spec.kind == "bag":
-        from mrgs.io.bag import read_maps
-
-        return [SourceMap(m.stamp, m.grid, m.pose) for m in read_maps(spec.target, spec.topic)]
+        return BagSource(spec.target, spec.topic, robot_frame)
     if spec.kind == "log":
-        return _log_maps(spec, frame_id)
+        return _LogSource(spec, frame_id)
     raise ConfigError(f"{spec.kind} sources are live; open them with mrgs.ros2")
 
 
-def _log_maps(spec: SourceSpec, frame_id: str) -> Iterator[SourceMap]:
+def merge_poses(maps: Iterable[SourceMap], stamps: Iterable[float],
+                poses: Iterable[Iterable[float]]) -> Iterator[SourceItem]:
+    """``maps`` with a :class:`SourcePose` per ``(stamp, (x, y, theta))``, by stamp.
+
+    Both inputs are in stamp order; a pose at a map's stamp comes before the map.
+    """
+    pending = iter(zip(stamps, poses, strict=True))
+    nxt = next(pending, None)
+    for m in maps:
+        while nxt is not None and nxt[0] <= m.stamp:
+            yield SourcePose(float(nxt[0]), Pose2(*(float(v) for v in nxt[1])))
+            nxt = next(pending, None)
+        yield m
+    while nxt is not None:
+        yield SourcePose(float(nxt[0]), Pose2(*(float(v) for v in nxt[1])))
+        nxt = next(pending, None)
+
+
+class BagSource:
+    """The maps of a bag, decoded one at a time as they are taken (memory stays flat
+    however long the bag); every iteration reads the bag again, so it can be looped.
+
+    Raises (when iterated):
+        BagError: The bag or its topic cannot be read.
+    """
+
+    def __init__(self, path: str | Path, topic: str = "/map",
+                 robot_frame: str | None = "base_link") -> None:
+        self.path = Path(path)
+        self.topic = topic
+        self.robot_frame = robot_frame
+
+    def __iter__(self) -> Iterator[SourceItem]:
+        from mrgs.io.bag import iter_maps, read_tf
+
+        maps = (SourceMap(m.stamp, m.grid, m.pose) for m in iter_maps(self.path, self.topic))
+        first = next(maps, None)
+        if first is None:
+            return
+        if self.robot_frame is None:
+            yield first
+            yield from maps
+            return
+        stamps, poses = read_tf(self.path).track(first.grid.frame_id or "map",
+                                                 self.robot_frame, POSE_RATE)
+        yield from merge_poses(itertools.chain([first], maps), stamps, poses)
+
+
+def looped(source: Iterable[SourceItem], times: int | None = None) -> Iterator[SourceItem]:
+    """``source`` over and over (``None``: forever), stamps made to keep increasing.
+
+    Each pass is shifted to start one median map interval after the previous pass
+    ended, so a paced replay (:func:`replay`) keeps its rhythm (a soak's source).
+    """
+    offset = 0.0
+    n = 0
+    while times is None or n < times:
+        first = last = last_map = None
+        gaps: list[float] = []
+        for item in source:
+            if first is None:
+                first = item.stamp
+            if isinstance(item, SourceMap):
+                if last_map is not None:
+                    gaps.append(item.stamp - last_map)
+                last_map = item.stamp
+            last = item.stamp
+            yield item._replace(stamp=item.stamp + offset)
+        if first is None or last is None:
+            return
+        gap = sorted(gaps)[len(gaps) // 2] if gaps else 1.0
+        offset += last - first + max(gap, 1e-3)
+        n += 1
+
+
+class _LogSource:
+    """A CARMEN log's maps, mapped again at every iteration."""
+
+    def __init__(self, spec: SourceSpec, frame_id: str) -> None:
+        self.spec, self.frame_id = spec, frame_id
+
+    def __iter__(self) -> Iterator[SourceItem]:
+        return _log_maps(self.spec, self.frame_id)
+
+
+class _Looped:
+    def __init__(self, spec: SourceSpec, frame_id: str, passes: int | None) -> None:
+        self.inner = load_source(spec, frame_id)
+        self.passes = passes
+
+    def __iter__(self) -> Iterator[SourceItem]:
+        return looped(self.inner, self.passes)
+
+
+def _log_maps(spec: SourceSpec, frame_id: str) -> Iterator[SourceItem]:
     from mrgs.io.carmen import read_scans
     from mrgs.mapping import map_stream
 
@@ -108,13 +232,17 @@ def _log_maps(spec: SourceSpec, frame_id: str) -> Iterator[SourceMap]:
         from mrgs.mapping.runs import split_runs
 
         scans = split_runs(scans, spec.run[1])[spec.run[0]].scans
+    done = 0
     for update in map_stream(scans, spec.every, resolution=spec.resolution, frame_id=frame_id):
+        for i in range(done, update.n_scans - 1):  # the scans' poses before this map
+            yield SourcePose(float(scans.stamps[i]), scans.pose(i))
+        done = update.n_scans
         yield SourceMap(update.stamp, update.grid, update.pose)
 
 
-def replay(items: Iterable[SourceMap], speed: float, stop: threading.Event,
-           clock: Callable[[], float] = time.monotonic) -> Iterator[SourceMap]:
-    """Yield maps at the wall-clock times their stamps call for, ``speed`` times faster.
+def replay(items: Iterable[SourceItem], speed: float, stop: threading.Event,
+           clock: Callable[[], float] = time.monotonic) -> Iterator[SourceItem]:
+    """Yield items at the wall-clock times their stamps call for, ``speed`` times faster.
 
     ``speed <= 0`` yields as fast as the consumer takes them. Stops early when ``stop``
     is set.
