@@ -1,7 +1,8 @@
 """Golden bytes: the wire format of every message kind, byte for byte.
 
-The digests were taken from the encoder before the varint, grid-codec and wire code
-shared one varint implementation; any change to the bytes on the wire fails here.
+The digests of wire format 2 were taken from its encoder before the varint, grid-codec and
+wire code shared one varint implementation (and agree with it after); any change to the
+bytes on the wire fails here.
 """
 
 from __future__ import annotations
@@ -19,17 +20,17 @@ KEY = b"golden-team-key-0123456789abcdef"
 
 #: Message name -> (sha256 of its bytes, length).
 GOLDEN: dict[str, tuple[str, int]] = {
-    "keyframe-mrgs-pack": ("4660ac5d1780273b7984ff1e8307a8ceac4858a90e87541ebb20e3a284f2d249", 655),
-    "keyframe-mrgs-cm": ("7274e9795eb28674975bb7a606da03abd69608618a77a5bae4427240434e333c", 646),
-    "keyframe-zstd-3": ("bae6c362fd1a5825330f273ae5fdffd818e2555380882f9b0e27b82d69c64d6a", 796),
-    "keyframe-lz4": ("798649aa7432a0944ad781a4416291176289f720caf38aef69862cce44922d2d", 1402),
-    "keyframe-deflate": ("befa620c2ec151206689753acbd586189988e8e825bbf5f38573258721cbb871", 747),
-    "delta-same-grid": ("da031456911d2a41c1d7a447b8469532483a496bdd2df6decb01186015a7890f", 294),
-    "delta-new-grid": ("6d43c799f5325af2113cd7ca39de150e48ba4cc3acd5d7d710df229979fd7678", 368),
-    "pose": ("f2137133fd68a96a1484d933a8a5395f60b032c91aa1fc70bc324002ebb99d1c", 66),
-    "digest": ("53ac56f60364af25daf6533a868c64aa6afc8c98e353d26f32a34b9a30a3dc61", 236),
-    "request-tiles": ("9e4c6346c131c19b283e73ba32c09df4550dc67ac017a1a796868f071de4c178", 88),
-    "status": ("4fa98a96f9b4f20a732d83e7bd823c0f73b22e297f9f4c66161b3884c30894e6", 66),
+    "keyframe-mrgs-pack": ("2194033ea1c04bdaf17df97777045775e60d9315b1a6987f54b013d47cef4479", 637),
+    "keyframe-mrgs-cm": ("0a8c9061d04c3ed7dba11d8b06fce15eb673e3833531341c682998021d481e8a", 628),
+    "keyframe-zstd-3": ("9ad9b2a3dbba069ff5582c1c530f40802c865b6d01a9779eac4ed60194bba534", 778),
+    "keyframe-lz4": ("4723d95c5714a194f994d5d10078852b21d28a4733cbbd3e7b11ff1306dcadae", 1384),
+    "keyframe-deflate": ("ad8689f73a1b2f05cb98373bf6259d2fd809d3ff64bfa1427bc98189fc02ed9e", 729),
+    "delta-same-grid": ("58cd5b1cb6c464bd9a486870fd9f229ca4ab1bf21cafcf84d1d49ad4a06d8e5b", 276),
+    "delta-new-grid": ("952495af24dad79c30371e10017e579ddc6a3c4b0f640677403102a5d9138748", 350),
+    "pose": ("828b592f508dd5af122b4ba6ae799ea8da0e549372d027d87188b64f2ce7d439", 42),
+    "digest": ("69fb6c369bcec3449ac9ec7a308ed6d19cb987d6c5dca0a119debe56df41ded2", 218),
+    "request-tiles": ("5995924137dceab71eeb2921a09a9d61b6dc1c1be2707a62dce4be2ffbf51c81", 70),
+    "status": ("bb7bb94f99ceae7c68cc2d355faf48819bfbf80d6f65c522efc13d231caf15fd", 48),
 }
 
 
