@@ -244,3 +244,5 @@ def _run_node(node: Any, robot_id: str, args: argparse.Namespace,
     signals.then(lambda: node.stop(grace=STOP_GRACE))
     log.info("robot %s (%s) in team %s", robot_id, args.mode, args.team)
     node.run(duration=args.duration)
+    if node.source_error is not None:
+        raise node.source_error

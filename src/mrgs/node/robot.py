@@ -106,6 +106,9 @@ class RobotNode:
         self.stop_event = threading.Event()
         self.stop_grace = 30.0   # seconds run() waits for the fusion in progress at the end
         self._source_done = self.source is None
+        #: The error that ended a recorded source (a corrupt bag or log); the node then stops,
+        #: keeping its state, and ``mrgs robot`` reports it and exits 1.
+        self.source_error: MrgsError | None = None
         self._started = time.time()
         self._handles: list[Handle] = []
         self.worker = self._fusion_worker() if cfg.fuses else None
@@ -252,7 +255,8 @@ class RobotNode:
                 if not self.ingress.local(item, self.stop_event):
                     return
         except MrgsError as exc:
-            log.error("source failed: %s", exc)
+            self.source_error = exc
+            self.stop_event.set()
         finally:
             self.ingress.done()
 

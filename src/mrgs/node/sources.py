@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import NamedTuple
 
-from mrgs.errors import ConfigError
+from mrgs.errors import BagError, ConfigError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 
@@ -151,15 +151,23 @@ class BagSource:
     """The maps of a bag, decoded one at a time as they are taken (memory stays flat
     however long the bag); every iteration reads the bag again, so it can be looped.
 
-    Raises (when iterated):
-        BagError: The bag or its topic cannot be read.
+    Raises:
+        BagError: The bag cannot be opened or lacks ``topic`` (checked here, from the bag's
+            index, so a bad ``--source`` fails before the robot starts), or, when iterated,
+            a message cannot be read.
     """
 
     def __init__(self, path: str | Path, topic: str = "/map",
                  robot_frame: str | None = "base_link") -> None:
+        from mrgs.io.bag import bag_topics
+
         self.path = Path(path)
         self.topic = topic
         self.robot_frame = robot_frame
+        topics = bag_topics(self.path)
+        if topic not in topics:
+            have = ", ".join(sorted(topics)) or "none"
+            raise BagError(f"{self.path}: bag has no topic {topic!r}; its topics are: {have}")
 
     def __iter__(self) -> Iterator[SourceItem]:
         from mrgs.io.bag import iter_maps, read_tf
