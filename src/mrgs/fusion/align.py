@@ -137,14 +137,22 @@ def evaluate(pair: Pair, methods: tuple[str, ...]) -> tuple[list[_Scored], int]:
 
 
 def _margin(pair: Pair, scored: list[_Scored]) -> float:
+    """How far the best hypothesis stands above this pair's wrong hypotheses.
+
+    ``1 - max(E_k, 0) / E_1`` over the refined hypotheses ``k`` that are
+    *structurally distinct* from the best (some corner of B moves more than
+    ``distinct_distance``), ``E = matched - conflicts`` the net wall evidence: every
+    distinct local optimum of the global search is a sample of what a wrong
+    placement of these two maps can score, with their noise, wall thickness and
+    repetitiveness. 0 when ``E_1 <= 0``; 1 when no distinct hypothesis has any.
+    """
     best = scored[0]
-    q1 = best.stats.quality
-    if q1 <= 0:
+    e1 = best.stats.evidence
+    if e1 <= 0:
         return 0.0
-    for other in scored[1:]:
-        if pair.displacement(best.local, other.local) > pair.config.distinct_distance:
-            return float(1.0 - max(other.stats.quality, 0.0) / q1)
-    return 1.0
+    others = [s.stats.evidence for s in scored[1:]
+              if pair.displacement(best.local, s.local) > pair.config.distinct_distance]
+    return float(1.0 - max(0.0, *others) / e1) if others else 1.0
 
 
 def _check(grid: object, name: str) -> OccupancyGrid:

@@ -52,12 +52,13 @@ class FusionConfig:
             tracked and realigned on every update.
     """
 
-    min_acceptance: float = 0.96
+    min_acceptance: float = 0.85
     track_hysteresis: float = 0.005
     min_overlap: float = 0.10
-    min_margin: float = 0.15
+    min_margin: float = 0.5
     min_wall_length: float = 6.0
-    min_consistency: float = 0.6
+    min_consistency: float = 0.55
+    min_evidence: float = 5.0
     min_constraint: float = 1.0
     distinct_distance: float = 1.0
     hough_angles: int = 360

@@ -4,17 +4,30 @@ The acceptance index is the seed's (§2.2.3, after Carpin 2008):
 ``ω = agr / (agr + dis)``, where over cells known in both maps ``agr`` counts cells
 both free or both occupied and ``dis`` cells occupied in one map and free in the
 other. Cells between the free and occupied thresholds count as known for the
-overlap but neither agree nor disagree.
+overlap but neither agree nor disagree. It is reported, and only a low floor on
+it is applied: its free-free agreement dominates it, and a wall drawn one cell
+thicker or one cell off by another robot's SLAM counts as disagreement, so its
+level depends on the pair, not only on whether the placement is right.
 
-Two more signals guard against wrong accepts: the *wall match* (the share of
-occupied cells in the overlap that lie within one cell of an occupied cell of
-the other map) and the *quality* ``q = matched − 2 · conflicts`` that ranks the
-hypotheses and whose margin over the best distinct runner-up is checked. A
-conflict (a wall on the other map's confidently free space, away from its walls)
-costs two matched wall cells: a wrong placement in a repetitive building matches
-many walls but also crosses free space. Cells count as free at ``<= 25`` %
-(a log-odds mapper's cell crossed by a single beam, 40 %, is not yet free) and
-occupied at ``>= 65`` %.
+The decision rests on *tolerant wall evidence* instead (a chamfer / distance
+transform test, Borgefors 1988). Each map's isolated occupied specks (connected
+components under :data:`MIN_SPECK` cells: the map's own noise, such as stray
+returns) are set aside first. Then an occupied cell of one map
+
+* *matches* when it lies within :data:`TOLERANCE` cells of an occupied cell of the
+  other map (inside the other's known area): walls drawn thicker, thinner or a
+  cell or two off still match;
+* *conflicts* when it lies on the other map's free space farther than that from
+  its walls: a wall where the other robot saw through.
+
+``matched`` is the mean of the two maps' matched counts, ``conflicts`` their sum;
+the *consistency* ``matched / (matched + conflicts)`` is the share of wall
+evidence that agrees, and the *quality* ``q = matched − 2 · conflicts`` ranks the
+hypotheses (a wrong placement in a repetitive building matches many walls but
+also crosses free space). The margin of ``q`` over the best structurally distinct
+runner-up measures how far the best hypothesis stands above this pair's own
+wrong hypotheses. Cells count as free at ``<= 25`` % (a log-odds mapper's cell
+crossed by a single beam, 40 %, is not yet free) and occupied at ``>= 65`` %.
 """
 
 from __future__ import annotations
@@ -35,7 +48,10 @@ __all__ = ["PlacementStats", "decide", "placement_stats", "score"]
 OCC = 65
 FREE = 25
 CONFLICT_COST = 2.0
-_KERNEL = np.ones((3, 3), np.uint8)
+#: Distance (cells) within which an occupied cell matches the other map's walls.
+TOLERANCE = 2.0
+#: Occupied components smaller than this (cells) are a map's noise, not walls.
+MIN_SPECK = 3
 
 
 @dataclass(frozen=True)
@@ -45,10 +61,11 @@ class PlacementStats:
     Attributes:
         acceptance: ω = agr / (agr + dis) (0 when no cell is known in both).
         overlap: Cells known in both / known cells of the smaller map.
-        wall_match: Occupied cells within one cell of the other map's walls, over the
-            occupied cells of both maps that fall inside the other's known area.
-        matched: Mean of the two maps' matched occupied-cell counts.
-        conflicts: Occupied cells lying on the other map's free cells away from its walls.
+        wall_match: Wall cells within :data:`TOLERANCE` of the other map's walls, over the
+            wall cells of both maps that fall inside the other's known area.
+        matched: Mean of the two maps' matched wall-cell counts.
+        conflicts: Wall cells on the other map's free cells, beyond :data:`TOLERANCE` of
+            its walls (both maps).
         quality: ``matched - 2 * conflicts`` (ranks hypotheses; the margin compares it).
     """
 
@@ -58,6 +75,11 @@ class PlacementStats:
     matched: float
     conflicts: int
     quality: float
+
+    @property
+    def evidence(self) -> float:
+        """Net wall evidence ``matched - conflicts`` (cells)."""
+        return self.matched - self.conflicts
 
     @property
     def consistency(self) -> float:
@@ -73,15 +95,26 @@ def _count(mask: npt.NDArray[np.bool_]) -> int:
     return int(np.count_nonzero(mask))
 
 
-def placement_stats(a: OccupancyGrid, b: OccupancyGrid, transform: Pose2) -> PlacementStats:
-    """Statistics of B placed on A by ``transform`` (B world into A world).
+def walls(data: npt.NDArray[np.int8]) -> npt.NDArray[np.bool_]:
+    """Occupied cells of ``data`` without isolated specks (under :data:`MIN_SPECK` cells)."""
+    occ = (data >= OCC).view(np.uint8)
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(occ, connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= MIN_SPECK
+    keep[0] = False
+    out: npt.NDArray[np.bool_] = keep[labels]
+    return out
 
-    B is resampled (nearest cell) onto A's cells, so both resolutions may differ.
-    """
-    n_a = _count(a.known_mask())
-    n_b = _count(b.known_mask()) * (b.resolution / a.resolution) ** 2
-    if n_a == 0 or n_b == 0:
-        return _EMPTY
+
+def _far(occ: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
+    """Cells farther than :data:`TOLERANCE` from every cell of ``occ``."""
+    dist = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    out: npt.NDArray[np.bool_] = dist > TOLERANCE + 1e-6
+    return out
+
+
+def _window(a: OccupancyGrid, b: OccupancyGrid, transform: Pose2,
+            ) -> tuple[npt.NDArray[np.int8], npt.NDArray[np.int8]] | None:
+    """A's cells under B's placed bounding box, and B resampled onto them (nearest cell)."""
     a_from_b = pixel_transform(a, b, transform)
     hb, wb = b.shape
     corners = np.array([[-0.5, -0.5, 1.0], [wb - 0.5, -0.5, 1.0],
@@ -92,14 +125,25 @@ def placement_stats(a: OccupancyGrid, b: OccupancyGrid, transform: Pose2) -> Pla
     r0 = max(0, int(np.floor(pc[1].min())) - 1)
     r1 = min(a.height, int(np.ceil(pc[1].max())) + 2)
     if c1 <= c0 or r1 <= r0:
-        return _EMPTY
+        return None
     shift = np.array([[1.0, 0.0, c0], [0.0, 1.0, r0], [0.0, 0.0, 1.0]])
     src_from_dst = np.linalg.inv(a_from_b) @ shift
-    bw = warp_cells(b, (r1 - r0, c1 - c0), src_from_dst)
-    aw = a.data[r0:r1, c0:c1]
+    return a.data[r0:r1, c0:c1], warp_cells(b, (r1 - r0, c1 - c0), src_from_dst)
+
+
+def placement_stats(a: OccupancyGrid, b: OccupancyGrid, transform: Pose2) -> PlacementStats:
+    """Statistics of B placed on A by ``transform`` (B world into A world).
+
+    B is resampled (nearest cell) onto A's cells, so both resolutions may differ.
+    """
+    n_a = _count(a.known_mask())
+    n_b = _count(b.known_mask()) * (b.resolution / a.resolution) ** 2
+    win = _window(a, b, transform) if n_a and n_b else None
+    if win is None:
+        return _EMPTY
+    aw, bw = win
     ka, kb = aw >= 0, bw >= 0
-    both = ka & kb
-    n_both = _count(both)
+    n_both = _count(ka & kb)
     if n_both == 0:
         return _EMPTY
     occ_a, occ_b = aw >= OCC, bw >= OCC
@@ -107,19 +151,18 @@ def placement_stats(a: OccupancyGrid, b: OccupancyGrid, transform: Pose2) -> Pla
     agr = _count(occ_a & occ_b) + _count(free_a & free_b)
     dis = _count(occ_a & free_b) + _count(free_a & occ_b)
     omega = agr / (agr + dis) if agr + dis else 0.0
-    dil_a = cv2.dilate(occ_a.view(np.uint8), _KERNEL).view(bool)
-    dil_b = cv2.dilate(occ_b.view(np.uint8), _KERNEL).view(bool)
-    match_a = _count(occ_a & dil_b & kb)
-    match_b = _count(occ_b & dil_a & ka)
-    in_a = _count(occ_a & kb)
-    in_b = _count(occ_b & ka)
-    conflicts = _count(occ_b & free_a & ~dil_a) + _count(occ_a & free_b & ~dil_b)
-    wall = (match_a + match_b) / (in_a + in_b) if in_a + in_b else 0.0
+    wall_a, wall_b = walls(aw), walls(bw)
+    far_a, far_b = _far(wall_a), _far(wall_b)
+    in_a, in_b = wall_a & kb, wall_b & ka
+    match_a = _count(in_a & ~far_b)
+    match_b = _count(in_b & ~far_a)
+    conflicts = _count(wall_b & free_a & far_a) + _count(wall_a & free_b & far_b)
+    n_in = _count(in_a) + _count(in_b)
     matched = 0.5 * (match_a + match_b)
     return PlacementStats(
         acceptance=omega,
         overlap=n_both / min(n_a, n_b),
-        wall_match=wall,
+        wall_match=(match_a + match_b) / n_in if n_in else 0.0,
         matched=matched,
         conflicts=conflicts,
         quality=matched - CONFLICT_COST * conflicts,
@@ -148,12 +191,14 @@ def decide(best: PlacementStats, margin: float, constraint: float, resolution: f
 
     Args:
         best: Statistics of the best hypothesis.
-        margin: Its quality margin over the best distinct runner-up.
+        margin: Its evidence margin over the best distinct runner-up
+            (:func:`mrgs.fusion.align.evaluate`).
         constraint: Metres of wall constraining its weakest translation direction.
         resolution: Cell size (m).
         config: The thresholds.
     """
     wall = best.matched * resolution
+    net = best.evidence * resolution
     checks = [
         (best.overlap >= config.min_overlap,
          f"overlap {best.overlap:.3f} < {config.min_overlap:g}"),
@@ -164,6 +209,8 @@ def decide(best: PlacementStats, margin: float, constraint: float, resolution: f
         (best.consistency >= config.min_consistency,
          f"wall consistency {best.consistency:.3f} < {config.min_consistency:g} "
          "(walls land on free space)"),
+        (net >= config.min_evidence,
+         f"net wall evidence {net:.1f} m < {config.min_evidence:g} m"),
         (constraint >= config.min_constraint,
          f"degenerate (corridor-like): only {constraint:.2f} m of wall constrain the "
          f"weakest direction < {config.min_constraint:g} m"),
