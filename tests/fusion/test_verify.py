@@ -61,3 +61,35 @@ def test_public_names() -> None:
         assert hasattr(fusion, name)
     assert {"align", "merge", "score", "Alignment", "FusionConfig", "METHODS"} <= set(
         fusion.__all__)
+
+
+SEED = "mrgs_multirobot/final_maps_pgm/"
+
+
+def _reference(a: str, b: str) -> Pose2:
+    from mrgs.bench.seedmaps import annotation
+
+    ann = annotation()
+    place = ann.place_of(a)
+    assert place is not None and place == ann.place_of(b)
+    return ann.places[place][a].inverse() @ ann.places[place][b]
+
+
+def test_seed_pairs_of_other_slams_are_accepted(data_file: Callable[[str], Path]) -> None:
+    """Pairs whose ω sits below the old absolute cutoff (0.955, 0.941) are right, and pass."""
+    for a, b in (("arena__arena_gmapping__1", "arena__arena_gmapping__2"),
+                 ("isr_small__isr_small_gmapping__1", "isr_small__isr_small_karto__1"),
+                 ("arena__arena_gmapping__1", "prelim_karto_arena__2")):  # 0.05 vs 0.01 m
+        result = align(load_map(data_file(f"{SEED}{a}.yaml")),
+                       load_map(data_file(f"{SEED}{b}.yaml")))
+        assert result.accepted, (a, b, result.reason)
+        dt, dr = result.transform.distance(_reference(a, b))
+        assert dt < 0.15 and dr < math.radians(1.5), (a, b, dt, dr)
+
+
+def test_different_building_with_high_overlap_is_rejected(
+        data_file: Callable[[str], Path]) -> None:
+    isr = load_map(data_file(SEED + "isr_small__isr_small_gmapping__2.yaml"))
+    intel = load_map(data_file(SEED + "intel_inner.yaml"))
+    result = align(isr, intel)
+    assert not result.accepted, result

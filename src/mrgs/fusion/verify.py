@@ -39,6 +39,7 @@ import numpy as np
 import numpy.typing as npt
 
 from mrgs.fusion.frames import pixel_transform, warp_cells
+from mrgs.fusion.resample import resample
 from mrgs.fusion.types import FusionConfig
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
@@ -134,8 +135,12 @@ def _window(a: OccupancyGrid, b: OccupancyGrid, transform: Pose2,
 def placement_stats(a: OccupancyGrid, b: OccupancyGrid, transform: Pose2) -> PlacementStats:
     """Statistics of B placed on A by ``transform`` (B world into A world).
 
-    B is resampled (nearest cell) onto A's cells, so both resolutions may differ.
+    Maps of different resolutions are first both brought to the coarser one
+    (:func:`mrgs.fusion.resample.resample`), so that the wall tolerance is in the
+    cells of the coarser map; then B is resampled (nearest cell) onto A's cells.
     """
+    res = max(a.resolution, b.resolution)
+    a, b = resample(a, res), resample(b, res)
     n_a = _count(a.known_mask())
     n_b = _count(b.known_mask()) * (b.resolution / a.resolution) ** 2
     win = _window(a, b, transform) if n_a and n_b else None
