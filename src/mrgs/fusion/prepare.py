@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cached_property
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
@@ -84,6 +85,40 @@ class MapView:
     def tree(self) -> cKDTree:
         """KD-tree over :attr:`points`."""
         return cKDTree(self.points)
+
+    @cached_property
+    def _nearest_label(self) -> npt.NDArray[np.int32]:
+        """Per cell, 1 + the index in :attr:`points` of the nearest occupied cell."""
+        _, labels = cv2.distanceTransformWithLabels(
+            (~self.occupied).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5,
+            labelType=cv2.DIST_LABEL_PIXEL)
+        return np.asarray(labels, np.int32)
+
+    def nearest(self, points: FloatArray, gate: float) -> tuple[FloatArray, npt.NDArray[np.int64]]:
+        """Nearest occupied point of each local point, by the cell it falls in.
+
+        A distance transform with labels (computed once per map) gives every cell
+        its nearest occupied cell, so a query is one lookup instead of a KD-tree
+        search. Points off the grid or on an unknown cell (a wall of the other map
+        there has no counterpart and would pull the fit towards unrelated walls near
+        the frontier), or farther than ``gate``, get distance ``inf`` (their index
+        is then meaningless).
+
+        Returns:
+            ``(distance, index into points)``.
+        """
+        res = self.grid.resolution
+        h, w = self.grid.shape
+        cells = np.floor(points / res).astype(np.int64)
+        ok = (cells[:, 0] >= 0) & (cells[:, 0] < w) & (cells[:, 1] >= 0) & (cells[:, 1] < h)
+        ok[ok] = self.grid.data[cells[ok, 1], cells[ok, 0]] >= 0
+        idx = np.zeros(points.shape[0], np.int64)
+        idx[ok] = self._nearest_label[cells[ok, 1], cells[ok, 0]].astype(np.int64) - 1
+        dist = np.full(points.shape[0], np.inf)
+        near = self.points[idx[ok]]
+        dist[ok] = np.hypot(*(points[ok] - near).T)
+        dist[dist > gate] = np.inf
+        return dist, idx
 
     def coarse(self, factor: int) -> tuple[BoolArray, BoolArray]:
         """``(occupied, free)`` pooled by ``factor``: any cell occupied; all cells free."""

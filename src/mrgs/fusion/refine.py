@@ -9,7 +9,6 @@ sub-degree accuracy from many cells.
 from __future__ import annotations
 
 import numpy as np
-import numpy.typing as npt
 
 from mrgs.fusion.prepare import MapView
 from mrgs.geometry import FloatArray
@@ -30,21 +29,6 @@ def kabsch(src: FloatArray, dst: FloatArray) -> FloatArray:
     return m
 
 
-def inside_known(a: MapView, points: FloatArray) -> npt.NDArray[np.bool_]:
-    """Which local points (A's frame) fall on a cell known in A.
-
-    Only those are paired: a wall of B outside A's known area has no counterpart
-    and would pull the fit towards unrelated walls near A's frontier.
-    """
-    res = a.grid.resolution
-    cells = np.floor(points / res).astype(np.int64)
-    h, w = a.grid.shape
-    ok = (cells[:, 0] >= 0) & (cells[:, 0] < w) & (cells[:, 1] >= 0) & (cells[:, 1] < h)
-    out = np.zeros(points.shape[0], bool)
-    out[ok] = a.grid.data[cells[ok, 1], cells[ok, 0]] >= 0
-    return out
-
-
 def sample_points(view: MapView, n: int, seed: int) -> FloatArray:
     """At most ``n`` of the view's occupied points, chosen deterministically."""
     pts = view.points
@@ -60,7 +44,8 @@ def icp(a: MapView, b_points: FloatArray, initial: FloatArray, gate: float,
     """Refine a local transform (B local metres into A local metres) by ICP.
 
     Args:
-        a: View of A (its KD-tree of occupied points is used).
+        a: View of A (its nearest-occupied-cell lookup is used; B points on A's unknown
+            cells are not paired).
         b_points: Occupied points of B in its local frame.
         initial: Initial 3x3 transform.
         gate: Initial pairing distance in metres.
@@ -78,8 +63,8 @@ def icp(a: MapView, b_points: FloatArray, initial: FloatArray, gate: float,
     paired = 0.0
     for _ in range(iterations):
         moved = b_points @ m[:2, :2].T + m[:2, 2]
-        dist, idx = a.tree.query(moved, distance_upper_bound=g)
-        ok = np.isfinite(dist) & inside_known(a, moved)
+        dist, idx = a.nearest(moved, g)
+        ok = np.isfinite(dist)
         paired = float(ok.mean())
         if int(ok.sum()) < 3:
             break
@@ -129,8 +114,8 @@ def point_to_line(a: MapView, a_normals: FloatArray, b_points: FloatArray,
     weak = 0.0
     for _ in range(iterations):
         moved = b_points @ m[:2, :2].T + m[:2, 2]
-        dist, idx = a.tree.query(moved, distance_upper_bound=gate)
-        ok = np.isfinite(dist) & inside_known(a, moved)
+        dist, idx = a.nearest(moved, gate)
+        ok = np.isfinite(dist)
         if int(ok.sum()) < 10:
             break
         q = moved[ok]

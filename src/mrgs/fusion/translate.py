@@ -20,7 +20,6 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 from scipy import fft as sfft
-from scipy.ndimage import maximum_filter
 
 from mrgs.fusion.prepare import MapView
 from mrgs.geometry import FloatArray
@@ -36,6 +35,16 @@ class Shift:
 
     matrix: FloatArray
     score: float
+
+
+def _wrap_max(img: FloatArray, radius: int) -> FloatArray:
+    """Maximum over a ``(2r+1)²`` window with wrap-around borders (a grey dilation)."""
+    padded = np.pad(img, radius, mode="wrap").astype(np.float64)
+    padded[~np.isfinite(padded)] = -1e300
+    kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+    out = np.asarray(cv2.dilate(padded, kernel)[radius:-radius, radius:-radius], np.float64)
+    out[~np.isfinite(img)] = -np.inf
+    return out
 
 
 class TranslationSearch:
@@ -101,7 +110,7 @@ class TranslationSearch:
         cols = np.r_[0:wa, wf - self.side + 1:wf]
         valid[np.ix_(rows, cols)] = True
         corr = np.where(valid, corr, -np.inf)
-        peaks = (corr == maximum_filter(corr, size=2 * radius + 1, mode="wrap")) & valid
+        peaks = (corr == _wrap_max(corr, radius)) & valid
         idx = np.flatnonzero(peaks)
         vals = corr.ravel()[idx]
         keep = idx[np.argsort(-vals)[:k]]

@@ -33,12 +33,13 @@ crossed by a single beam, 40 %, is not yet free) and occupied at ``>= 65`` %.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 
-from mrgs.fusion.frames import pixel_transform, warp_cells
+from mrgs.fusion.frames import pixel_transform
 from mrgs.fusion.resample import resample
 from mrgs.fusion.types import FusionConfig
 from mrgs.geometry import Pose2
@@ -106,16 +107,30 @@ def walls(data: npt.NDArray[np.int8]) -> npt.NDArray[np.bool_]:
     return out
 
 
-def _far(occ: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
-    """Cells farther than :data:`TOLERANCE` from every cell of ``occ``."""
-    dist = cv2.distanceTransform((~occ).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    out: npt.NDArray[np.bool_] = dist > TOLERANCE + 1e-6
-    return out
+# Bits of a layer image: one uint8 per cell, 0 = unknown (also outside the map).
+_KNOWN, _FREE, _OCC, _WALL, _NEAR = 1, 2, 4, 8, 16
+_R = int(TOLERANCE)
+_DISK = (np.add.outer(np.arange(-_R, _R + 1) ** 2, np.arange(-_R, _R + 1) ** 2)
+         <= TOLERANCE ** 2 + 1e-9).astype(np.uint8)
+
+
+@lru_cache(maxsize=16)
+def _layers(grid: OccupancyGrid) -> tuple[npt.NDArray[np.uint8], int]:
+    """The grid's layer image (known, free, occupied, wall, near a wall) and known count.
+
+    Computed once per grid (grids are immutable), then sliced or warped per placement.
+    """
+    d = grid.data
+    wall = walls(d)
+    near = cv2.dilate(wall.view(np.uint8), _DISK).view(bool)
+    out = ((d >= 0) * _KNOWN | ((d >= 0) & (d <= FREE)) * _FREE | (d >= OCC) * _OCC
+           | wall * _WALL | near * _NEAR).astype(np.uint8)
+    return out, _count(d >= 0)
 
 
 def _window(a: OccupancyGrid, b: OccupancyGrid, transform: Pose2,
-            ) -> tuple[npt.NDArray[np.int8], npt.NDArray[np.int8]] | None:
-    """A's cells under B's placed bounding box, and B resampled onto them (nearest cell)."""
+            ) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.uint8]] | None:
+    """A's layers under B's placed bounding box, and B's warped onto them (nearest cell)."""
     a_from_b = pixel_transform(a, b, transform)
     hb, wb = b.shape
     corners = np.array([[-0.5, -0.5, 1.0], [wb - 0.5, -0.5, 1.0],
@@ -129,7 +144,10 @@ def _window(a: OccupancyGrid, b: OccupancyGrid, transform: Pose2,
         return None
     shift = np.array([[1.0, 0.0, c0], [0.0, 1.0, r0], [0.0, 0.0, 1.0]])
     src_from_dst = np.linalg.inv(a_from_b) @ shift
-    return a.data[r0:r1, c0:c1], warp_cells(b, (r1 - r0, c1 - c0), src_from_dst)
+    lb = cv2.warpAffine(_layers(b)[0], src_from_dst[:2], (c1 - c0, r1 - r0),
+                        flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                        borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return _layers(a)[0][r0:r1, c0:c1], np.asarray(lb, np.uint8)
 
 
 def placement_stats(a: OccupancyGrid, b: OccupancyGrid, transform: Pose2) -> PlacementStats:
@@ -141,27 +159,26 @@ def placement_stats(a: OccupancyGrid, b: OccupancyGrid, transform: Pose2) -> Pla
     """
     res = max(a.resolution, b.resolution)
     a, b = resample(a, res), resample(b, res)
-    n_a = _count(a.known_mask())
-    n_b = _count(b.known_mask()) * (b.resolution / a.resolution) ** 2
+    n_a, n_b = _layers(a)[1], _layers(b)[1]
     win = _window(a, b, transform) if n_a and n_b else None
     if win is None:
         return _EMPTY
-    aw, bw = win
-    ka, kb = aw >= 0, bw >= 0
+    la, lb = win
+    ka, kb = (la & _KNOWN) > 0, (lb & _KNOWN) > 0
     n_both = _count(ka & kb)
     if n_both == 0:
         return _EMPTY
-    occ_a, occ_b = aw >= OCC, bw >= OCC
-    free_a, free_b = ka & (aw <= FREE), kb & (bw <= FREE)
+    occ_a, occ_b = (la & _OCC) > 0, (lb & _OCC) > 0
+    free_a, free_b = (la & _FREE) > 0, (lb & _FREE) > 0
     agr = _count(occ_a & occ_b) + _count(free_a & free_b)
     dis = _count(occ_a & free_b) + _count(free_a & occ_b)
     omega = agr / (agr + dis) if agr + dis else 0.0
-    wall_a, wall_b = walls(aw), walls(bw)
-    far_a, far_b = _far(wall_a), _far(wall_b)
+    wall_a, wall_b = (la & _WALL) > 0, (lb & _WALL) > 0
+    near_a, near_b = (la & _NEAR) > 0, (lb & _NEAR) > 0
     in_a, in_b = wall_a & kb, wall_b & ka
-    match_a = _count(in_a & ~far_b)
-    match_b = _count(in_b & ~far_a)
-    conflicts = _count(wall_b & free_a & far_a) + _count(wall_a & free_b & far_b)
+    match_a = _count(in_a & near_b)
+    match_b = _count(in_b & near_a)
+    conflicts = _count(wall_b & free_a & ~near_a) + _count(wall_a & free_b & ~near_b)
     n_in = _count(in_a) + _count(in_b)
     matched = 0.5 * (match_a + match_b)
     return PlacementStats(
