@@ -10,7 +10,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
 
-from mrgs.fusion.verify import FREE, OCC
+from mrgs.fusion.verify import FREE, walls
 from mrgs.geometry import FloatArray
 from mrgs.grid import OccupancyGrid
 
@@ -53,9 +53,10 @@ class MapView:
 
     @cached_property
     def occupied(self) -> BoolArray:
-        """Occupied cells (``>= 65``)."""
-        occ: BoolArray = self.grid.data >= OCC
-        return occ
+        """Wall cells: occupied (``>= 65``) without isolated specks (the map's own noise,
+        :func:`mrgs.fusion.verify.walls`), so that stray returns neither vote in the
+        search nor pull the refinement."""
+        return walls(self.grid.data)
 
     @cached_property
     def free(self) -> BoolArray:
