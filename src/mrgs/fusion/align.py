@@ -8,8 +8,9 @@ Pipeline (``align``):
    all of them.
 3. The best few of each method are refined by ICP on occupied cells and scored at
    full resolution (:func:`mrgs.fusion.verify.placement_stats`).
-4. The hypothesis of highest quality is verified: ω, overlap, wall match and the
-   margin over the best *distinct* runner-up must pass the thresholds of
+4. The hypothesis of highest quality is verified: overlap, tolerant wall evidence
+   (consistency, net evidence), the ω floor and the evidence margin over the best
+   *distinct* runner-up (the pair's own wrong hypotheses) must pass the thresholds of
    :class:`FusionConfig`; otherwise the alignment is rejected with the reason.
 """
 

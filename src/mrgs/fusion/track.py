@@ -5,8 +5,8 @@ aligned. Afterwards their map frames stay fixed, so the transform only needs ref
 the maps grow: ICP and point-to-line refinement start from the earlier transform, and the
 result is verified with every test of :func:`mrgs.fusion.verify.decide` except the margin
 over a runner-up (the earlier, verified alignment already established that), with the
-acceptance threshold lowered by ``track_hysteresis``. It costs a small fraction of a global
-search.
+acceptance and consistency thresholds lowered by ``track_hysteresis``. It costs a small
+fraction of a global search.
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ def track(a: OccupancyGrid, b: OccupancyGrid, prior: Pose2,
         with the reason. Never raises for empty maps.
     """
     cfg = config if config is not None else FusionConfig()
-    cfg = replace(cfg, min_acceptance=cfg.min_acceptance - cfg.track_hysteresis)
+    cfg = replace(cfg, min_acceptance=cfg.min_acceptance - cfg.track_hysteresis,
+                  min_consistency=cfg.min_consistency - cfg.track_hysteresis)
     res = max(a.resolution, b.resolution)
     va, vb = MapView.of(resample(a, res)), MapView.of(resample(b, res))
     for view, name in ((va, "A"), (vb, "B")):

@@ -14,21 +14,24 @@ __all__ = ["Alignment", "FusionConfig", "Hypothesis", "Merged"]
 class FusionConfig:
     """Tuning of alignment and verification.
 
-    The verification thresholds (``min_*``) decide acceptance. They were chosen
-    on the *tune* split of ``mrgs bench fusion`` (Intel, ACES, FR079 runs; three
-    map crops) as the most permissive setting with no false accept there, and
-    then checked on the held-out *check* split.
+    Verification (:func:`mrgs.fusion.verify.decide`) judges tolerant wall evidence
+    (walls match within two cells; isolated specks are noise) and how far the best
+    hypothesis stands above this pair's own distinct runner-ups, with the seed's
+    acceptance index ω kept only as a floor. The thresholds were chosen on the
+    seed-maps source and the tune/check logs and maps of ``mrgs bench fusion``; the
+    *holdout* source was never used for it (docs/design.md, "Fusion verification").
 
     Attributes:
-        min_acceptance: Lowest acceptance index ω = agr / (agr + dis) accepted (seed §2.2.3).
+        min_acceptance: Floor on the acceptance index ω = agr / (agr + dis) (seed §2.2.3).
         min_overlap: Lowest overlap (share of the smaller map's known cells that fall on
             cells known in the other map) accepted.
-        min_margin: Lowest relative margin ``1 - q2 / q1`` of the best hypothesis'
-            quality ``q1`` over the best *distinct* runner-up's ``q2``.
-        min_wall_length: Least length of matched wall (metres): matched occupied
-            cells (within one cell of the other map's walls) times the resolution.
+        min_margin: Lowest relative margin ``1 - E2 / E1`` of the best hypothesis' net
+            wall evidence ``E1`` over the best *distinct* runner-up's ``E2``.
+        min_wall_length: Least length of matched wall (metres): matched wall cells
+            (within two cells of the other map's walls) times the resolution.
         min_consistency: Lowest ``matched / (matched + conflicts)``: the share of wall
             evidence that agrees rather than lands on the other map's free space.
+        min_evidence: Least net wall evidence ``(matched - conflicts)`` in metres.
         min_constraint: Least wall length (metres) constraining the translation in its
             weakest direction (point-to-line information, see
             :func:`mrgs.fusion.refine.point_to_line`): rejects straight corridors,
@@ -47,9 +50,9 @@ class FusionConfig:
         feature_max_hypotheses: Rigid RANSAC models kept by the feature method.
         seed: Seed of the random generators (RANSAC, subsampling): results are deterministic.
         track_hysteresis: :func:`mrgs.fusion.track.track` re-verifies a transform that
-            already passed the full verification with ``min_acceptance`` lowered by this
-            much, so that a pair scoring right at the threshold does not flip between
-            tracked and realigned on every update.
+            already passed the full verification with ``min_acceptance`` and
+            ``min_consistency`` lowered by this much, so that a pair scoring right at
+            a threshold does not flip between tracked and realigned on every update.
     """
 
     min_acceptance: float = 0.85
