@@ -101,3 +101,12 @@ def test_runs_pair_from_a_real_log(data_file: Callable[[str], Path]) -> None:
     assert overlap > 0.0
     # each map is in its own frame: the truth is far from the identity
     assert pair.truth.distance(Pose2())[0] > 0.5 or pair.truth.distance(Pose2())[1] > 0.1
+
+
+def test_summary_reports_the_never_tuned_source_first() -> None:
+    records = [Record(src, "p", 0.8, "auto", True, 0.01, 0.001, 0.1, "")
+               for src in ("seed-maps", "runs", "holdout")]
+    rows = summarize(records)
+    assert rows[0]["source"] == "holdout"
+    assert rows[-1]["source"] == "all"
+    assert all(r["mid_pct"] == 100.0 for r in rows)
