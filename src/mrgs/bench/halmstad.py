@@ -52,8 +52,11 @@ def _local(keypoints: FloatArray, height: int) -> FloatArray:
 
 def _truth(root: Path, na: str, nb: str, ha: int, hb: int) -> Pose2 | None:
     ann = root / FOLDER / "annotations"
-    assoc = np.load(ann / f"association_{na}_{nb}.npy")
-    if assoc.ndim != 2 or assoc.shape[0] < 3:
+    try:  # never unpickle: some association files hold Python objects
+        assoc = np.load(ann / f"association_{na}_{nb}.npy", allow_pickle=False)
+    except ValueError:
+        return None
+    if assoc.ndim != 2 or assoc.shape[0] < 3 or assoc.dtype.kind not in "iu":
         return None
     ka = _local(np.load(ann / f"keypoints_{na}.npy"), ha)
     kb = _local(np.load(ann / f"keypoints_{nb}.npy"), hb)
