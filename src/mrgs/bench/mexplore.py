@@ -37,8 +37,16 @@ def mexplore_align(a: OccupancyGrid, b: OccupancyGrid) -> Alignment:
     """Estimate B's world frame in A's the way m-explore does (accepted iff confident).
 
     ``acceptance`` holds the matcher's confidence; ``overlap`` and ``margin`` are 0.
-    Maps of different resolutions are rejected (m-explore assumes one resolution).
+    Maps of different resolutions are rejected (m-explore assumes one resolution), and
+    so is a pair on which OpenCV's estimator fails an assertion (as m-explore's would).
     """
+    try:
+        return _mexplore(a, b)
+    except cv2.error as exc:
+        return _rejected(f"OpenCV error: {str(exc).splitlines()[-1][:80]}")
+
+
+def _mexplore(a: OccupancyGrid, b: OccupancyGrid) -> Alignment:
     if not math.isclose(a.resolution, b.resolution, rel_tol=1e-6):
         return _rejected("different resolutions")
     images = [g.data.view(np.uint8) for g in (a, b)]
