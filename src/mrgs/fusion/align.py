@@ -8,8 +8,9 @@ Pipeline (``align``):
    all of them.
 3. The best few of each method are refined by ICP on occupied cells and scored at
    full resolution (:func:`mrgs.fusion.verify.placement_stats`).
-4. The hypothesis of highest quality is verified: ω, overlap, wall match and the
-   margin over the best *distinct* runner-up must pass the thresholds of
+4. The hypothesis of highest quality is verified: overlap, tolerant wall evidence
+   (consistency, net evidence), the ω floor and the evidence margin over the best
+   *distinct* runner-up (the pair's own wrong hypotheses) must pass the thresholds of
    :class:`FusionConfig`; otherwise the alignment is rejected with the reason.
 """
 
@@ -137,14 +138,22 @@ def evaluate(pair: Pair, methods: tuple[str, ...]) -> tuple[list[_Scored], int]:
 
 
 def _margin(pair: Pair, scored: list[_Scored]) -> float:
+    """How far the best hypothesis stands above this pair's wrong hypotheses.
+
+    ``1 - max(E_k, 0) / E_1`` over the refined hypotheses ``k`` that are
+    *structurally distinct* from the best (some corner of B moves more than
+    ``distinct_distance``), ``E = matched - conflicts`` the net wall evidence: every
+    distinct local optimum of the global search is a sample of what a wrong
+    placement of these two maps can score, with their noise, wall thickness and
+    repetitiveness. 0 when ``E_1 <= 0``; 1 when no distinct hypothesis has any.
+    """
     best = scored[0]
-    q1 = best.stats.quality
-    if q1 <= 0:
+    e1 = best.stats.evidence
+    if e1 <= 0:
         return 0.0
-    for other in scored[1:]:
-        if pair.displacement(best.local, other.local) > pair.config.distinct_distance:
-            return float(1.0 - max(other.stats.quality, 0.0) / q1)
-    return 1.0
+    others = [s.stats.evidence for s in scored[1:]
+              if pair.displacement(best.local, s.local) > pair.config.distinct_distance]
+    return float(1.0 - max(0.0, *others) / e1) if others else 1.0
 
 
 def _check(grid: object, name: str) -> OccupancyGrid:

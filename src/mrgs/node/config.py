@@ -41,7 +41,9 @@ class NodeConfig:
     digest_rare: float = 60.0
     join_timeout: float = 3.0
     track_growth: float = 1.25
-    keep_acceptance: float = 0.94
+    #: ω floor when a last good transform is re-verified: 0.02 below the verifier's own
+    #: floor (:class:`mrgs.fusion.FusionConfig`), so keeping is more lenient than accepting.
+    keep_acceptance: float = 0.83
     per_sender: int = 256
     local_queue: int = 16
     resume: bool = True
