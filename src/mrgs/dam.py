@@ -22,7 +22,7 @@ from typing import Any
 from mrgs.errors import ConfigError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
-from mrgs.wire.lattice import Placement, cell_shift, changed_cells
+from mrgs.lattice import Placement, cell_shift, changed_cells
 from mrgs.wire.options import from_mapping
 
 __all__ = ["DamOutput", "DamPolicy", "MapDam"]

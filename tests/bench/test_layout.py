@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from mrgs.bench.layout import fit_layout, outline_recall
+from mrgs.complete.mosaic import render_mosaic
 from mrgs.errors import ConfigError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
-from mrgs.mosaic import render_mosaic
 
 
 def _layout() -> OccupancyGrid:

@@ -114,7 +114,7 @@ def test_bad_files_name_the_file_and_key(text: str, message: str, tmp_path: Path
 
 def test_mission_passes_dam_and_stream_options_to_its_robots(tmp_path: Path) -> None:
     from mrgs.cli.node_options import robot_passthrough
-    from mrgs.mission import MissionConfig, RobotPlan, robot_argv
+    from mrgs.node.mission import MissionConfig, RobotPlan, robot_argv
 
     ns = resolved(MISSION)
     cfg = MissionConfig(out=tmp_path, robot_args=robot_passthrough(ns))

@@ -492,7 +492,7 @@ def test_mission_on_a_log_rejects_negative_robots(tmp_path: Path,
 @pytest.mark.parametrize("robots", [0, -1])
 def test_mission_plan_rejects_fewer_than_one_robot(tmp_path: Path, robots: int) -> None:
     from mrgs.errors import ConfigError
-    from mrgs.mission import MissionConfig, plan_mission
+    from mrgs.node.mission import MissionConfig, plan_mission
 
     log = tmp_path / "a.log"
     log.write_text(_flaser(0) + "\n")

@@ -5,7 +5,7 @@
 next real map and pose, publishes it with the real wire :class:`~mrgs.wire.MapPublisher`
 on an in-memory transport hub, receives its teammates' streams with real
 :class:`~mrgs.wire.TeamMaps`, fuses what it holds with the real
-:class:`~mrgs.tree.MergeTree`, and publishes the :class:`~mrgs.status.RobotStatus` that
+:class:`~mrgs.complete.tree.MergeTree`, and publishes the :class:`~mrgs.status.RobotStatus` that
 results (counters, compression figures, fusion decisions, complete-map transforms).
 It stands in for the robot node, which is being written elsewhere; every figure is computed.
 """
@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from mrgs.codec import get_codec
+from mrgs.complete.tree import MergeTree
 from mrgs.io.bag import StampedMap, read_maps
 from mrgs.status import (
     CompleteStatus,
@@ -30,7 +31,6 @@ from mrgs.status import (
     pose_dict,
 )
 from mrgs.transport import MemoryHub, MemoryTransport, TeamKeys
-from mrgs.tree import MergeTree
 from mrgs.wire import Endpoint, MapPublisher, StatusBody, TeamMaps, decode_message
 
 TEAM = "corridor"

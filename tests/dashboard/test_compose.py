@@ -9,12 +9,12 @@ import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
+from mrgs.complete.mosaic import render_mosaic
 from mrgs.dashboard.compose import LayerComposer
 from mrgs.errors import FusionError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 from mrgs.io.mapfile import load_map
-from mrgs.mosaic import render_mosaic
 
 _MAPS: list[OccupancyGrid] = []
 

@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 
 from mrgs.dashboard import DashboardState, StatusFolderSource, serve
-from mrgs.mission import Mission, MissionConfig
+from mrgs.node.mission import Mission, MissionConfig
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 

@@ -8,10 +8,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from mrgs.complete.mosaic import render_mosaic
 from mrgs.dashboard import DashboardState
 from mrgs.errors import ConfigError
 from mrgs.geometry import Pose2
-from mrgs.mosaic import render_mosaic
 from mrgs.status import PeerStatus, RobotStatus
 
 

@@ -20,7 +20,7 @@ def run_fault(netns_ok: None, tmp_path: Path) -> Callable[[str], FaultResult]:
     """Run one fault scenario under ``tmp_path`` and check the common promises.
 
     Every scenario must end with no robot process dead, every good map kept and the
-    team converged (:func:`mrgs.mission.convergence`).
+    team converged (:func:`mrgs.node.mission.convergence`).
     """
 
     def run(name: str) -> FaultResult:

@@ -13,7 +13,7 @@ import pytest
 
 from mrgs.dam import DamPolicy
 from mrgs.grid import OccupancyGrid
-from mrgs.mission import RobotPlan, convergence, update_latencies
+from mrgs.node.mission import RobotPlan, convergence, update_latencies
 from mrgs.node.robot import NodeConfig, RobotNode
 from mrgs.node.sources import SourceMap, load_source, parse_source
 from mrgs.status import MAX_TAGS, CompleteStatus, RobotStatus

@@ -15,7 +15,7 @@ import pytest
 
 from mrgs.dam import DamPolicy
 from mrgs.datasets import bundled_dir
-from mrgs.mission import RobotPlan, convergence
+from mrgs.node.mission import RobotPlan, convergence
 from mrgs.node.robot import NodeConfig, RobotNode
 from mrgs.node.sources import load_source, parse_source
 from mrgs.status import RobotStatus

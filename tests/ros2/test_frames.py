@@ -11,8 +11,8 @@ import pytest
 from mrgs.io.rosmsg import StampedTransform
 from mrgs.ros2.frames import choose_base_frame, topic_namespace
 from mrgs.ros2.source import Ros2MapSource
-from mrgs.ros2.standin import Ros2Standin
 
+from .standin import Ros2Standin
 from .test_source import TIMEOUT, bag_maps, transforms_near, wait_subscribed
 
 REP105 = [("map", "odom"), ("odom", "base_link"), ("base_link", "laser")]

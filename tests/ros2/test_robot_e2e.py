@@ -20,9 +20,10 @@ from mrgs.io.bag import StampedMap, read_maps, read_tf
 from mrgs.node.poses import PosePolicy
 from mrgs.node.robot import NodeConfig, RobotNode
 from mrgs.ros2.source import Ros2MapSource
-from mrgs.ros2.standin import Ros2Standin
 from mrgs.transport import MemoryHub, Sample
 from mrgs.wire import Endpoint, TeamMaps
+
+from .standin import Ros2Standin
 
 TIMEOUT = 30.0
 KEY = b"k" * 32

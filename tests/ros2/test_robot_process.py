@@ -21,8 +21,9 @@ from mrgs.errors import DataError
 from mrgs.io.bag import StampedMap, read_maps, read_tf
 from mrgs.io.rosmsg import cdr_to_grid
 from mrgs.ros2.keys import topic_key
-from mrgs.ros2.standin import Ros2Standin
 from mrgs.status import RobotStatus
+
+from .standin import Ros2Standin
 
 TIMEOUT = 60.0
 

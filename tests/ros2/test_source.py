@@ -16,7 +16,8 @@ from mrgs.io.bag import StampedMap, read_maps, read_tf
 from mrgs.io.rosmsg import StampedTransform
 from mrgs.node.sources import SourceMap
 from mrgs.ros2.source import Ros2MapSource, open_ros2_source, parse_ros2_spec
-from mrgs.ros2.standin import Ros2Standin
+
+from .standin import Ros2Standin
 
 TIMEOUT = 15.0
 

@@ -14,7 +14,8 @@ from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 from mrgs.io.rosmsg import cdr_to_grid
 from mrgs.ros2.liveliness import MAP_QOS, Entity, EntityKind, TopicInfo
-from mrgs.ros2.standin import Ros2Standin
+
+from .standin import Ros2Standin
 
 GRID_HASH = "RIHS01_8d348150c12913a31ee0ec170fbf25089e4745d17035792a1ba94d6f0bc0cfc7"
 

@@ -6,8 +6,9 @@ import pytest
 
 from mrgs.errors import ConfigError
 from mrgs.ros2.keys import Distro
-from mrgs.ros2.standin import PUBLISHED_HASHES
 from mrgs.ros2.typehash import TYPE_HASH_NOT_SUPPORTED, type_hash
+
+from .standin import PUBLISHED_HASHES
 
 
 @pytest.mark.parametrize("distro", [Distro.JAZZY, Distro.KILTED, Distro.ROLLING])

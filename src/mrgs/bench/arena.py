@@ -16,7 +16,7 @@ quiet. Reported per SLAM:
 * ``layout_transform_error``: the tree's robot 2 -> robot 1 transform against the one the
   layout implies (each robot's own map registered to the layout), also for an unplaced
   robot (what the fusion should have found);
-* ``footprint_cleared``: the cells the footprint filter (:mod:`mrgs.footprint`) cleared
+* ``footprint_cleared``: the cells the footprint filter (:mod:`mrgs.complete.footprint`) cleared
   from the complete map, per robot, with each robot's ``/tf`` trajectory, and
   ``runs_overlap_s``: how long both runs were recording at once. The arena runs were
   recorded one after the other (the seed gathered "two sets of data", §5.1), so neither
@@ -40,11 +40,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from mrgs.complete.footprint import DEFAULT_RADIUS, FootprintResult, Teammate, clear_footprints
+from mrgs.complete.tree import CompleteMap, MergeTree
 from mrgs.errors import ConfigError
-from mrgs.footprint import DEFAULT_RADIUS, FootprintResult, Teammate, clear_footprints
 from mrgs.geometry import FloatArray, Pose2
 from mrgs.grid import OccupancyGrid
-from mrgs.tree import CompleteMap, MergeTree
 
 __all__ = ["LAYOUT", "SLAMS", "RobotLog", "load_robot", "register", "run_slam", "run_team"]
 

@@ -4,7 +4,7 @@ Every scenario starts three ``mrgs robot`` processes (the seed's ISR corridor ba
 each in its own network-namespace host of a :class:`~mrgs.netlab.NetLab`, in peer
 mode with explicit TCP endpoints, multicast scouting off and a 3 s lease, then
 injects one fault and waits (bounded) for the team to converge
-(:func:`mrgs.mission.convergence`):
+(:func:`mrgs.node.mission.convergence`):
 
 - ``loss``: 30 % of every robot's packets dropped (nftables) for the whole run.
 - ``rate``: every robot's link shaped to 1 Mbit/s (tc tbf) for the whole run.
@@ -46,9 +46,9 @@ from typing import Any
 
 from mrgs.datasets import bundled_dir
 from mrgs.errors import ConfigError, MrgsError
-from mrgs.mission import RobotPlan, convergence
 from mrgs.netlab import NetLab
 from mrgs.node.launch import RobotSpec, TeamLauncher, robot_argv
+from mrgs.node.mission import RobotPlan, convergence
 from mrgs.status import RobotStatus
 
 __all__ = ["SCENARIOS", "FaultResult", "Team", "register", "run_scenario"]
@@ -155,7 +155,7 @@ class Team:
         return self.launcher.statuses([p.robot_id for p in self.plans])
 
     def converged(self) -> tuple[bool, str]:
-        """:func:`mrgs.mission.convergence` over the members."""
+        """:func:`mrgs.node.mission.convergence` over the members."""
         return convergence(self.statuses(), self.plans)
 
     def all_placed(self) -> tuple[bool, str]:
@@ -339,23 +339,38 @@ def _chain(lab: NetLab, team: Team, res: FaultResult) -> None:
 
 
 def _restart(lab: NetLab, team: Team, res: FaultResult) -> None:
+    victim, others = ROBOTS[-1], list(ROBOTS[:-1])
+    old = kill_placed(lab, team, victim, others)
+    sts = team.statuses()
+    kept = {r: victim in _placed(sts[r]) and victim in sts[r].versions_held
+            and (team.root / r / "maps" / f"{victim}.yaml").exists() for r in others}
+    new = restart_until_new_epoch(team, res, victim, others, 90)
+    res.extra.update(kept_while_down=kept, old_epoch=old.epoch, new_epoch=new.epoch)
+
+
+def kill_placed(lab: NetLab, team: Team, victim: str, others: Sequence[str]) -> RobotStatus:
+    """A star team, everyone placed, then ``kill -9`` of ``victim`` until its teammates see
+    it gone; returns its last status before the kill."""
     star(lab, team)
-    victim, others = ROBOTS[-1], ROBOTS[:-1]
     team.wait("everyone placed before the kill", team.all_placed, 120)
     old = team.status(victim)
     assert old is not None
     team.kill9(victim)
     team.wait("teammates see the kill", lambda: _sees(team, others, victim, alive=False), 30,
               allow_dead=[victim])
-    sts = team.statuses()
-    kept = {r: victim in _placed(sts[r]) and victim in sts[r].versions_held
-            and (team.root / r / "maps" / f"{victim}.yaml").exists() for r in others}
+    return old
+
+
+def restart_until_new_epoch(team: Team, res: FaultResult, victim: str, others: Sequence[str],
+                            timeout: float) -> RobotStatus:
+    """Restart ``victim`` (its ``team.argv``), wait for its replay and for every teammate
+    to hold its new epoch; returns its first status after the restart."""
     (team.root / victim / "status.json").unlink()
     team.restart(victim, victim)
     team.wait("restarted robot reports", lambda: (team.status(victim) is not None, "no status"),
               60)
-    new = team.status(victim)
-    assert new is not None
+    first = team.status(victim)
+    assert first is not None
     team.wait("replay end after restart", team.replay_done, 240)
 
     def new_epoch_everywhere() -> tuple[bool, str]:
@@ -363,12 +378,12 @@ def _restart(lab: NetLab, team: Team, res: FaultResult) -> None:
         if not ok:
             return ok, why
         sts = team.statuses()
-        stale = [r for r in others if sts[r].peers[victim].epoch != new.epoch]
+        stale = [r for r in others if sts[r].peers[victim].epoch != first.epoch]
         return not stale, f"{stale} still hold the old epoch of {victim}"
 
-    res.converge_s = team.wait("convergence with the new epoch", new_epoch_everywhere, 90)
+    res.converge_s = team.wait("convergence with the new epoch", new_epoch_everywhere, timeout)
     res.converged = True
-    res.extra.update(kept_while_down=kept, old_epoch=old.epoch, new_epoch=new.epoch)
+    return first
 
 
 def _placed(st: RobotStatus) -> list[str]:

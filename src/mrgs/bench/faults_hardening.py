@@ -38,8 +38,9 @@ from mrgs.bench.faults import (
     FaultRunError,
     Team,
     _converge,
-    _sees,
     bag,
+    kill_placed,
+    restart_until_new_epoch,
     star,
 )
 from mrgs.netlab import NetLab
@@ -141,37 +142,14 @@ def _ghost_free(team: Team) -> tuple[bool, str]:
 
 
 def _clock_back(lab: NetLab, team: Team, res: FaultResult) -> None:
-    star(lab, team)
-    victim, others = ROBOTS[-1], ROBOTS[:-1]
-    team.wait("everyone placed before the kill", team.all_placed, 120)
-    old = team.status(victim)
-    assert old is not None
-    team.kill9(victim)
-    team.wait("teammates see the kill", lambda: _sees(team, others, victim, alive=False), 30,
-              allow_dead=[victim])
+    victim, others = ROBOTS[-1], list(ROBOTS[:-1])
+    old = kill_placed(lab, team, victim, others)
     stale_before = {r: st.rejected.get("stale_epoch", 0) for r, st in team.statuses().items()
                     if r in others}
     argv = team.argv[victim]
     assert argv[1:3] == ["-m", "mrgs"]
     team.argv[victim] = [argv[0], "-c", _WRAP_CLOCK, str(CLOCK_BACK_S), *argv[3:]]
-    (team.root / victim / "status.json").unlink()
-    team.restart(victim, victim)
-    team.wait("restarted robot reports", lambda: (team.status(victim) is not None, "no status"),
-              60)
-    first = team.status(victim)
-    assert first is not None
-    team.wait("replay end after restart", team.replay_done, 240)
-
-    def new_epoch_everywhere() -> tuple[bool, str]:
-        ok, why = team.converged()
-        if not ok:
-            return ok, why
-        sts = team.statuses()
-        stale = [r for r in others if sts[r].peers[victim].epoch != first.epoch]
-        return not stale, f"{stale} still hold the old epoch of {victim}"
-
-    res.converge_s = team.wait("convergence with the new epoch", new_epoch_everywhere, 120)
-    res.converged = True
+    first = restart_until_new_epoch(team, res, victim, others, 120)
     sts = team.statuses()
     res.extra.update(
         clock_offset_s=CLOCK_BACK_S, old_epoch=old.epoch, new_epoch=first.epoch,

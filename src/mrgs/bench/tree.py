@@ -64,11 +64,11 @@ def _path(name: str) -> Path:
 
 def run_team(log: Path, n: int, seed: int = 0, resolution: float = 0.1) -> dict[str, Any]:
     """Split, map, fuse and score one team (see the module docstring)."""
+    from mrgs.complete.tree import MergeTree, fusion_bound
     from mrgs.fusion import align
     from mrgs.io.carmen import read_scans
     from mrgs.mapping import build_map
     from mrgs.mapping.runs import relative_truth, split_runs
-    from mrgs.tree import MergeTree, fusion_bound
 
     runs = split_runs(read_scans(log), n, frame="random", seed=seed,
                       names=[f"r{i}" for i in range(n)])

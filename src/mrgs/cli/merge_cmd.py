@@ -37,10 +37,10 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``mrgs merge``."""
+    from mrgs.complete.tree import MergeTree
     from mrgs.fusion import align
     from mrgs.io.mapfile import load_map, save_map
     from mrgs.io.render import save_png
-    from mrgs.tree import MergeTree
 
     names = [p.name for p in args.maps]
     if len(set(names)) != len(names):

@@ -61,11 +61,9 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``mrgs mission``."""
     from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-    from rich.table import Table
 
-    from mrgs.mission import Mission, MissionConfig, convergence
     from mrgs.node.launch import StopSignals
+    from mrgs.node.mission import Mission, MissionConfig
 
     output_dir(args.out, "--out")
     output_file(args.json, "--json")
@@ -81,47 +79,15 @@ def run(args: argparse.Namespace) -> int:
                   f"({', '.join(f'{p.robot_id}:{p.mode}' for p in mission.plans)}), "
                   f"team {mission.team}, output {cfg.out}")
     t0 = time.monotonic()
-    server = None
-    if args.dashboard:
-        from mrgs.dashboard import DashboardState, StatusFolderSource, serve
-
-        state = DashboardState(mission.team)
-        cfg.out.mkdir(parents=True, exist_ok=True)
-        server = serve(state, port=args.port,
-                       sources=[StatusFolderSource([cfg.out], state).start()])
-        console.print(f"dashboard: {server.url}")
+    server = _dashboard(args, mission, console)
     signals = StopSignals().install()   # SIGTERM, SIGINT, SIGHUP: stop the robots, report
     signals.then(mission.launcher.terminate)   # at once, even while this thread is busy
-    converged, reason = False, "not started"
-    replay_end: float | None = None
+    converged, reason, replay_end, idle = False, "not started", None, None
     try:
         mission.start()
-        with Progress(TextColumn("{task.description}"), BarColumn(),
-                      TextColumn("{task.fields[why]}"), TimeElapsedColumn(),
-                      console=console, transient=False) as bar:
-            task = bar.add_task("replaying", total=len(mission.plans), why="")
-            while not signals.event.is_set():
-                statuses = mission.statuses()
-                done = sum(1 for p in mission.plans
-                           if (s := statuses.get(p.robot_id)) is not None and s.source_done)
-                dead = mission.dead()
-                if dead:
-                    reason = f"robot process(es) exited: {', '.join(dead)}"
-                    break
-                converged, reason = convergence(statuses, mission.plans)
-                bar.update(task, completed=done, why=reason or "converged",
-                           description="converging" if done == len(mission.plans) else
-                           "replaying")
-                if converged:
-                    break
-                if done == len(mission.plans) and replay_end is None:
-                    replay_end = time.monotonic()
-                if replay_end is not None and time.monotonic() - replay_end > cfg.timeout:
-                    reason = f"did not converge within {cfg.timeout:.0f} s: {reason}"
-                    break
-                signals.event.wait(0.5)
-        idle = (_idle(mission, args.idle, signals.event)
-                if converged and args.idle > 0 else None)
+        converged, reason, replay_end = _watch(mission, signals.event, console)
+        if converged and args.idle > 0:
+            idle = _idle(mission, args.idle, signals.event)
     finally:
         mission.stop()
         signals.restore()
@@ -130,10 +96,80 @@ def run(args: argparse.Namespace) -> int:
         console.print(f"mission: {signals.name}: robots stopped")
     report = mission.report(converged, reason, time.monotonic() - t0, idle)
     report.signal = signals.name
+    report.replay_end_s = None if replay_end is None else round(replay_end - t0, 3)
     plots = write_plots(mission)
     (cfg.out / "report.json").write_text(json.dumps(report.to_dict(), indent=2))
-    table = Table(title=f"mission {'converged' if converged else 'NOT converged'}"
-                  f"{'' if converged else ': ' + reason}")
+    _print_report(report, plots)
+    if args.json:
+        args.json.write_text(json.dumps(report.to_dict(), indent=2))
+    if server is not None:
+        if args.linger > 0 and not signals.event.is_set():
+            console.print(f"dashboard stays up {args.linger:.0f} s more: {server.url}")
+            time.sleep(args.linger)
+        server.stop()
+    if signals.signum is not None and not converged:
+        return 128 + signals.signum
+    return 0 if converged else 1
+
+
+def _dashboard(args: argparse.Namespace, mission: Any, console: Any) -> Any:
+    """The live dashboard over the robots' status folders, if ``--dashboard``."""
+    if not args.dashboard:
+        return None
+    from mrgs.dashboard import DashboardState, StatusFolderSource, serve
+
+    state = DashboardState(mission.team)
+    mission.cfg.out.mkdir(parents=True, exist_ok=True)
+    server = serve(state, port=args.port,
+                   sources=[StatusFolderSource([mission.cfg.out], state).start()])
+    console.print(f"dashboard: {server.url}")
+    return server
+
+
+def _watch(mission: Any, stop: threading.Event, console: Any
+           ) -> tuple[bool, str, float | None]:
+    """Follow the team until it converges, a robot dies, ``stop`` is set or the timeout
+    after the replay's end runs out: ``(converged, reason, replay end)`` (monotonic s)."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from mrgs.node.mission import convergence
+
+    converged, reason = False, "not started"
+    replay_end: float | None = None
+    n = len(mission.plans)
+    with Progress(TextColumn("{task.description}"), BarColumn(),
+                  TextColumn("{task.fields[why]}"), TimeElapsedColumn(),
+                  console=console, transient=False) as bar:
+        task = bar.add_task("replaying", total=n, why="")
+        while not stop.is_set():
+            statuses = mission.statuses()
+            done = sum(1 for p in mission.plans
+                       if (s := statuses.get(p.robot_id)) is not None and s.source_done)
+            dead = mission.dead()
+            if dead:
+                return False, f"robot process(es) exited: {', '.join(dead)}", replay_end
+            converged, reason = convergence(statuses, mission.plans)
+            bar.update(task, completed=done, why=reason or "converged",
+                       description="converging" if done == n else "replaying")
+            if done == n and replay_end is None:
+                replay_end = time.monotonic()
+            if converged:
+                break
+            if replay_end is not None and time.monotonic() - replay_end > mission.cfg.timeout:
+                reason = f"did not converge within {mission.cfg.timeout:.0f} s: {reason}"
+                break
+            stop.wait(0.5)
+    return converged, reason, replay_end
+
+
+def _print_report(report: Any, plots: list[Any]) -> None:
+    """The robots' table, the traffic table, the latency line and the plots written."""
+    from rich.console import Console
+    from rich.table import Table
+
+    ok = report.converged
+    table = Table(title=f"mission {'converged' if ok else 'NOT converged'}"
+                  f"{'' if ok else ': ' + report.reason}")
     for col in ("robot", "mode", "sent B", "received B", "vs raw", "vs seed LZ4",
                 "fusions ok/rej", "placed"):
         table.add_column(col)
@@ -152,16 +188,6 @@ def run(args: argparse.Namespace) -> int:
           f"over {int(lat.get('n') or 0)} updates; mission took {report.duration_s:.1f} s")
     for p in plots:
         print(f"plot: {p}")
-    if args.json:
-        args.json.write_text(json.dumps(report.to_dict(), indent=2))
-    if server is not None:
-        if args.linger > 0 and not signals.event.is_set():
-            console.print(f"dashboard stays up {args.linger:.0f} s more: {server.url}")
-            time.sleep(args.linger)
-        server.stop()
-    if signals.signum is not None and not converged:
-        return 128 + signals.signum
-    return 0 if converged else 1
 
 
 def _idle(mission: Any, seconds: float, stop: threading.Event

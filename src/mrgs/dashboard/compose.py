@@ -1,8 +1,8 @@
 """The complete map for the page, re-rendered incrementally from cached per-robot layers.
 
 The dashboard redraws after *each* robot's new map version. :class:`LayerComposer` draws
-exactly what :func:`mrgs.mosaic.render_mosaic` draws (the same canvas, the same
-:func:`~mrgs.mosaic.render_layer` per robot, the same fusion), but keeps each robot's layer
+exactly what :func:`mrgs.complete.mosaic.render_mosaic` draws (the same canvas, the same
+:func:`~mrgs.complete.mosaic.render_layer` per robot, the same fusion), but keeps each robot's layer
 per version, transform and canvas, so only the robots whose map or placement changed are
 warped again.
 """
@@ -14,10 +14,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from mrgs.complete.mosaic import Canvas, Layer, compose, render_layer
 from mrgs.errors import FusionError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
-from mrgs.mosaic import Canvas, Layer, compose, render_layer
 
 __all__ = ["Layer", "LayerComposer"]
 
@@ -25,7 +25,7 @@ LayerKey = tuple[object, ...]
 
 
 class LayerComposer:
-    """Renders mosaics like :func:`~mrgs.mosaic.render_mosaic`, reusing unchanged layers.
+    """Renders mosaics like :func:`~mrgs.complete.mosaic.render_mosaic`, reusing unchanged layers.
 
     Args:
         max_layers: Cached layers kept (least recently used are dropped).
@@ -46,7 +46,7 @@ class LayerComposer:
         that of the first grid.
 
         Raises:
-            FusionError: No items, or a canvas larger than :data:`~mrgs.mosaic.MAX_CELLS`.
+            FusionError: No items, or a canvas larger than :data:`~mrgs.complete.mosaic.MAX_CELLS`.
         """
         if not items:
             raise FusionError("a complete map needs at least one robot map")

@@ -2,7 +2,7 @@
 
 The complete map "as seen by robot R" is rendered from the local maps the dashboard holds
 and R's reported transforms (``status.complete.transforms``, robot map -> complete map)
-by the one renderer (:func:`mrgs.mosaic.render_mosaic`, incrementally through
+by the one renderer (:func:`mrgs.complete.mosaic.render_mosaic`, incrementally through
 :class:`~mrgs.dashboard.compose.LayerComposer`), and cached by R and the maps used. When
 some placed robot's local map is missing, R's own complete map (if a source supplied one)
 is used instead.

@@ -11,7 +11,7 @@ A transform that maps B into A in one pair of frames is converted to any other
 pair by composing these 3x3 matrices, so resolution, size and origin (rotated or
 not) of both grids are accounted for in one place. The pixel lattice
 (:func:`pixel_to_local`) and nearest-cell resampling (:func:`warp_cells`) are the
-renderer's (:mod:`mrgs.mosaic`), re-exported here.
+renderer's (:mod:`mrgs.complete.mosaic`), re-exported here.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ import math
 
 import numpy as np
 
+from mrgs.complete.mosaic import pixel_to_local, warp_cells
 from mrgs.geometry import FloatArray, Pose2
 from mrgs.grid import OccupancyGrid
-from mrgs.mosaic import pixel_to_local, warp_cells
 
 __all__ = [
     "local_to_world",

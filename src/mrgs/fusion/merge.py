@@ -1,7 +1,7 @@
 """Merging two aligned grids into one.
 
 The merged grid lives in A's world frame at A's resolution, drawn by the one renderer
-of mrgs (:func:`mrgs.mosaic.render_mosaic`: nearest neighbour plus a forward splat of
+of mrgs (:func:`mrgs.complete.mosaic.render_mosaic`: nearest neighbour plus a forward splat of
 wall cells, fused *occupied over free over unknown*), so ``mrgs fuse`` writes the same
 cells as ``mrgs merge`` and the robots' complete maps for the same transform. It holds
 every known cell of both maps and is cropped to them with a one-cell unknown border.
@@ -9,11 +9,11 @@ every known cell of both maps and is cropped to them with a one-cell unknown bor
 
 from __future__ import annotations
 
+from mrgs.complete.mosaic import render_mosaic
 from mrgs.errors import FusionError
 from mrgs.fusion.types import Merged
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
-from mrgs.mosaic import render_mosaic
 
 __all__ = ["merge"]
 

@@ -12,8 +12,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from mrgs.complete.tree import CompleteMap, FusionDecision, MergeTree
 from mrgs.grid import OccupancyGrid
-from mrgs.tree import CompleteMap, FusionDecision, MergeTree
 
 __all__ = ["FusionResult", "FusionWorker"]
 

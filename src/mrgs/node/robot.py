@@ -38,6 +38,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 
+from mrgs.complete.tree import MergeTree
 from mrgs.dam import MapDam
 from mrgs.errors import MrgsError
 from mrgs.geometry import Pose2
@@ -54,7 +55,6 @@ from mrgs.node.stream import MapStream
 from mrgs.node.traffic import MeteredTransport, TrafficMeter
 from mrgs.status import CompleteStatus, RobotStatus, pose_dict
 from mrgs.transport import Handle, Sample, Transport
-from mrgs.tree import MergeTree
 from mrgs.wire import Endpoint, MapPublisher, TeamMaps, new_epoch
 from mrgs.wire.message import StatusBody
 

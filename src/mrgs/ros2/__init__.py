@@ -7,7 +7,6 @@
 - :mod:`~mrgs.ros2.node`: an rmw_zenoh-compatible context, node, publisher, subscription.
 - :mod:`~mrgs.ros2.source`: :class:`Ros2MapSource`, ``--source ros2:/robot1/map``.
 - :mod:`~mrgs.ros2.publisher`: :class:`Ros2MapPublisher`, complete map and tf to ROS 2.
-- :mod:`~mrgs.ros2.standin`: :class:`Ros2Standin`, a fake ROS 2 node for tests.
 
 See ``docs/ros2.md`` for running mrgs next to a ROS 2 robot.
 """
@@ -41,7 +40,6 @@ from mrgs.ros2.node import (
 )
 from mrgs.ros2.publisher import Ros2MapPublisher, robot_frame
 from mrgs.ros2.source import Ros2MapSource, open_ros2_source, parse_ros2_spec
-from mrgs.ros2.standin import Ros2Standin
 from mrgs.ros2.typehash import TYPE_HASH_NOT_SUPPORTED, type_hash
 
 __all__ = [
@@ -62,7 +60,6 @@ __all__ = [
     "Ros2Message",
     "Ros2Node",
     "Ros2Publisher",
-    "Ros2Standin",
     "Ros2Subscription",
     "TopicInfo",
     "bridge_key",

@@ -16,11 +16,11 @@ the replies to send back). No sockets here::
     team.rejected                                  # Counter by reason
 
 The format is in :mod:`mrgs.wire.message`, the world-aligned tiles in
-:mod:`mrgs.wire.lattice` and :mod:`mrgs.wire.delta`.
+:mod:`mrgs.lattice` and :mod:`mrgs.wire.delta`.
 """
 
+from mrgs.lattice import Placement, cell_shift
 from mrgs.wire.endpoint import Endpoint, new_epoch
-from mrgs.wire.lattice import Placement, cell_shift
 from mrgs.wire.message import (
     FORMAT_VERSION,
     MAGIC,

@@ -1,8 +1,8 @@
 """Tiled map deltas: which tiles changed, how they travel, how they are applied.
 
-Both ends embed a map in its covering tiles (:func:`~mrgs.wire.lattice.padded`)
+Both ends embed a map in its covering tiles (:func:`~mrgs.lattice.padded`)
 after moving the base map into the new map's window
-(:func:`~mrgs.wire.lattice.reframe`); a tile travels when any of its cells
+(:func:`~mrgs.lattice.reframe`); a tile travels when any of its cells
 differs. XOR mode sends ``new ^ base`` (mostly zeros, so it compresses well),
 absolute mode the new cells (for receivers whose base is only known by hash).
 """
@@ -16,7 +16,7 @@ import numpy.typing as npt
 
 from mrgs.errors import WireError
 from mrgs.grid import CellArray
-from mrgs.wire.lattice import padded, reframe, tile_hashes, tiles_of
+from mrgs.lattice import padded, reframe, tile_hashes, tiles_of
 from mrgs.wire.message import GridInfo, compress
 
 __all__ = [

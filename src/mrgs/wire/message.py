@@ -78,7 +78,7 @@ from mrgs.codec.varint import (
 from mrgs.errors import CodecError, ConfigError, WireError
 from mrgs.geometry import Pose2
 from mrgs.grid import CellArray
-from mrgs.wire.lattice import Placement
+from mrgs.lattice import Placement
 
 __all__ = [
     "FORMAT_VERSION",

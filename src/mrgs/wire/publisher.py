@@ -20,6 +20,7 @@ from mrgs.codec import available
 from mrgs.errors import ConfigError
 from mrgs.geometry import Pose2
 from mrgs.grid import CellArray, OccupancyGrid
+from mrgs.lattice import cell_shift
 from mrgs.wire.delta import (
     changed_tiles,
     diff_tiles,
@@ -28,7 +29,6 @@ from mrgs.wire.delta import (
     tile_digest,
 )
 from mrgs.wire.endpoint import Endpoint
-from mrgs.wire.lattice import cell_shift
 from mrgs.wire.message import (
     Delta,
     DeltaMode,

@@ -20,8 +20,8 @@ import numpy as np
 from mrgs.errors import WireError
 from mrgs.geometry import Pose2
 from mrgs.grid import CellArray, OccupancyGrid
+from mrgs.lattice import reframe
 from mrgs.wire.delta import apply_tiles, lattice_tiles, tile_digest
-from mrgs.wire.lattice import reframe
 from mrgs.wire.message import (
     HASH_BYTES,
     Delta,

@@ -16,7 +16,7 @@ Design, and how it goes beyond the seed:
   the tree). It keeps *components*: sets of robots with the transform of each member's
   map frame into the component's frame (the frame of its lowest-id member). A
   component's grid is rendered straight from the members' original maps
-  (:func:`mrgs.mosaic.render_mosaic`), and the complete map is rendered the same way in
+  (:func:`mrgs.complete.mosaic.render_mosaic`), and the complete map is rendered the same way in
   the reference robot's frame. Transforms compose as
   ``T_node<-leaf = T_left<-right ∘ T_right<-leaf`` (the seed's code had this order wrong
   for three or more robots).
@@ -45,10 +45,10 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from mrgs.complete.mosaic import render_mosaic
 from mrgs.errors import FusionError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
-from mrgs.mosaic import render_mosaic
 
 __all__ = [
     "AlignmentLike",

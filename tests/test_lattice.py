@@ -1,4 +1,4 @@
-"""World-aligned lattice, reframing and tile hashes (:mod:`mrgs.wire.lattice`)."""
+"""World-aligned lattice, reframing and tile hashes (:mod:`mrgs.lattice`)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from mrgs.geometry import Pose2
-from mrgs.wire.lattice import (
+from mrgs.lattice import (
     Placement,
     cell_shift,
     changed_cells,

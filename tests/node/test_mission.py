@@ -15,7 +15,7 @@ import pytest
 
 from mrgs.cli.main import main
 from mrgs.errors import ConfigError
-from mrgs.mission import MissionConfig, RobotPlan, percentile, plan_mission, update_latencies
+from mrgs.node.mission import MissionConfig, RobotPlan, percentile, plan_mission, update_latencies
 from mrgs.status import RobotStatus
 
 

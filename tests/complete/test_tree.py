@@ -16,11 +16,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mrgs.complete.tree import MergeTree, fusion_bound
 from mrgs.errors import FusionError
 from mrgs.geometry import Pose2
 from mrgs.grid import CellBounds, OccupancyGrid
 from mrgs.io.mapfile import load_image_map
-from mrgs.tree import MergeTree, fusion_bound
 
 RES = 0.05
 

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from mrgs.complete.footprint import Teammate, clear_footprints, swept_mask
 from mrgs.errors import ConfigError, GeometryError
-from mrgs.footprint import Teammate, clear_footprints, swept_mask
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 

@@ -1,7 +1,7 @@
 """Render occupancy grids into one frame: the one renderer of mrgs.
 
 ``mrgs fuse`` (:func:`mrgs.fusion.merge`), ``mrgs merge`` and the robots' complete maps
-(:mod:`mrgs.tree`), the mission's agreement check and the dashboard
+(:mod:`mrgs.complete.tree`), the mission's agreement check and the dashboard
 (:class:`mrgs.dashboard.compose.LayerComposer`) all draw their cells here, so they agree
 cell for cell.
 

@@ -7,10 +7,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from mrgs.complete.mosaic import MAX_CELLS, render_mosaic
 from mrgs.errors import FusionError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
-from mrgs.mosaic import MAX_CELLS, render_mosaic
 
 RES = 0.05
 

@@ -96,6 +96,7 @@ class MissionReport:
     duration_s: float = 0.0
     reason: str = ""
     signal: str | None = None   # the signal that interrupted the mission
+    replay_end_s: float | None = None   # seconds from the start to the last source's end
     pose_latency_s: dict[str, float | None] = field(default_factory=dict)
     traffic: dict[str, Any] = field(default_factory=dict)
     idle_s: float = 0.0
@@ -106,7 +107,7 @@ class MissionReport:
                 "latency_s": self.latency_s, "pose_latency_s": self.pose_latency_s,
                 "traffic": self.traffic, "idle_s": self.idle_s,
                 "duration_s": self.duration_s, "reason": self.reason,
-                "signal": self.signal}
+                "signal": self.signal, "replay_end_s": self.replay_end_s}
 
 
 def _sources(dataset: str, robots: int | None, every: int) -> list[tuple[str, str, tuple[int, int]
@@ -243,9 +244,9 @@ def maps_agree(statuses: dict[str, RobotStatus], fusers: Sequence[str],
     reports for the first robot. Both are rendered from the same originals into the same
     frame, so the comparison measures disagreement in placement, not resampling noise.
     """
+    from mrgs.complete.mosaic import render_mosaic
     from mrgs.fusion import score
     from mrgs.io.mapfile import load_map
-    from mrgs.mosaic import render_mosaic
 
     first = fusers[0]
     ca = statuses[first].complete

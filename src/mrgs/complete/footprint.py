@@ -43,10 +43,10 @@ import numpy as np
 import numpy.typing as npt
 from scipy.ndimage import distance_transform_edt
 
+from mrgs.complete.mosaic import warp_into
 from mrgs.errors import ConfigError, GeometryError
 from mrgs.geometry import FloatArray, Pose2
 from mrgs.grid import FREE, OccupancyGrid
-from mrgs.mosaic import warp_into
 
 __all__ = ["DEFAULT_RADIUS", "FootprintResult", "Teammate", "clear_footprints", "swept_mask"]
 
