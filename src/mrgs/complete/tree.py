@@ -38,14 +38,22 @@ Design, and how it goes beyond the seed:
 from __future__ import annotations
 
 import math
-from collections import deque
-from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
-from typing import NamedTuple, Protocol
-
-import numpy as np
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 
 from mrgs.complete.mosaic import render_mosaic
+from mrgs.complete.pairs import PairFuser
+from mrgs.complete.types import (
+    Aligner,
+    AlignmentLike,
+    Component,
+    FusionDecision,
+    Leaf,
+    NodeKey,
+    Scorer,
+    Stats,
+    Tracker,
+)
 from mrgs.errors import FusionError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
@@ -60,58 +68,9 @@ __all__ = [
 ]
 
 
-class AlignmentLike(Protocol):
-    """What the tree needs of an alignment result (see :class:`mrgs.fusion.Alignment`)."""
-
-    @property
-    def transform(self) -> Pose2: ...
-    @property
-    def accepted(self) -> bool: ...
-    @property
-    def acceptance(self) -> float: ...
-    @property
-    def overlap(self) -> float: ...
-    @property
-    def reason(self) -> str: ...
-
-
-Aligner = Callable[[OccupancyGrid, OccupancyGrid], AlignmentLike]
-#: A component's grid signature: (robot, map version, member -> component transform).
-_Sig = tuple[tuple[str, int, Pose2], ...]
-Scorer = Callable[[OccupancyGrid, OccupancyGrid, Pose2], tuple[float, float]]
-Tracker = Callable[[OccupancyGrid, OccupancyGrid, Pose2], AlignmentLike]
-
-
 def fusion_bound(n: int) -> int:
     """The steady-state bound on fusions for one map update in a team of ``n``."""
     return math.ceil(math.log2(n)) + 1 if n > 1 else 0
-
-
-@dataclass(frozen=True)
-class Component:
-    """Robots placed together: member map frame -> component frame (the lowest id's)."""
-
-    frame: str
-    members: Mapping[str, Pose2]
-    grid: OccupancyGrid
-
-    @property
-    def size(self) -> int:
-        """Number of robots in the component."""
-        return len(self.members)
-
-
-@dataclass(frozen=True)
-class FusionDecision:
-    """One alignment the tree asked for, and what became of it."""
-
-    left: tuple[str, ...]
-    right: tuple[str, ...]
-    accepted: bool
-    acceptance: float
-    overlap: float
-    reason: str
-    source: str  # "align", "align-members", "tracked", "tracked-members", "kept-last-good"
 
 
 @dataclass(frozen=True)
@@ -136,46 +95,6 @@ class CompleteMap:
         """A robot's pose (its map -> base_link) in the complete map, or None if unplaced."""
         t = self.transforms.get(robot)
         return None if t is None else t @ pose_in_own_map
-
-
-@dataclass
-class _Leaf:
-    grid: OccupancyGrid
-    version: int
-    known: int = field(init=False)  # known cells, counted once per map version
-
-    def __post_init__(self) -> None:
-        self.known = _known(self.grid)
-
-
-@dataclass
-class _Stats:
-    fusions_last_update: int = 0
-    fusions_total: int = 0
-    decisions: deque[FusionDecision] = field(default_factory=lambda: deque(maxlen=1000))
-    decision_count: int = 0
-    verifications: int = 0
-
-    def record(self, decision: FusionDecision) -> None:
-        self.decisions.append(decision)
-        self.decision_count += 1
-
-
-NodeKey = tuple[tuple[str, int], ...]
-
-
-class _Good(NamedTuple):
-    """An accepted robot-to-robot transform and the maps it was computed from."""
-
-    rel: Pose2
-    va: int
-    vb: int
-    known_a: int
-    known_b: int
-
-
-def _known(grid: OccupancyGrid) -> int:
-    return int(np.count_nonzero(grid.data != -1))
 
 
 class MergeTree:
@@ -208,23 +127,12 @@ class MergeTree:
             from mrgs import fusion
             aligner = aligner or fusion.align
             scorer = scorer or fusion.score
-        self._align = aligner
-        self._score = scorer
-        self._keep_acceptance = keep_acceptance
-        self._keep_overlap = keep_overlap
-        self._track_growth = track_growth
-        self._tracker = tracker
-        self._keeper = keeper if keeper is not None else tracker
-        self._member_pairs = member_pairs
-        self._leaves: dict[str, _Leaf] = {}
+        self._leaves: dict[str, Leaf] = {}
         self._cache: dict[NodeKey, tuple[Component, ...]] = {}
-        self._good: dict[tuple[str, str], _Good] = {}
-        self._memo: dict[tuple[_Sig, _Sig], AlignmentLike] = {}
-        # (ids of a, ids of b) -> known cells of each side when their fusion first failed
-        self._failed: dict[tuple[tuple[str, ...], tuple[str, ...]], tuple[int, int]] = {}
-        self._stats = _Stats()
+        self._stats = Stats()
+        self._pairs = PairFuser(self._leaves, self._stats, aligner, scorer, keep_acceptance,
+                                keep_overlap, track_growth, tracker, keeper, member_pairs)
         self._root: tuple[Component, ...] = ()
-        self._tracked = False
 
     @property
     def robots(self) -> tuple[str, ...]:
@@ -280,20 +188,20 @@ class MergeTree:
         old = self._leaves.get(robot)
         if version is None:
             version = 0 if old is None else old.version + 1
-        self._leaves[robot] = _Leaf(grid, int(version))
+        self._leaves[robot] = Leaf(grid, int(version))
         return self._rebuild()
 
     def update_many(self, maps: Mapping[str, OccupancyGrid]) -> int:
         """Insert several maps, then recompute once."""
         for robot, grid in maps.items():
             old = self._leaves.get(robot)
-            self._leaves[robot] = _Leaf(grid, 0 if old is None else old.version + 1)
+            self._leaves[robot] = Leaf(grid, 0 if old is None else old.version + 1)
         return self._rebuild()
 
     @property
     def tracked(self) -> bool:
         """Whether the result depends on history (tracked transforms, skipped retries)."""
-        return self._tracked
+        return self._pairs.tracked
 
     def refresh(self) -> int:
         """Recompute every node with full alignments, ignoring tracking once.
@@ -303,11 +211,11 @@ class MergeTree:
         the same maps compute the same complete map again.
         """
         self._cache = {}
-        growth, self._track_growth = self._track_growth, 1.0
+        growth, self._pairs.track_growth = self._pairs.track_growth, 1.0
         try:
             return self._rebuild()
         finally:
-            self._track_growth = growth
+            self._pairs.track_growth = growth
 
     def remove(self, robot: str) -> int:
         """Forget a robot's map (its last good transforms are kept for when it returns)."""
@@ -341,14 +249,12 @@ class MergeTree:
 
     def _rebuild(self) -> int:
         before = self._stats.fusions_total
-        self._tracked = False
+        current = {(r, leaf.version) for r, leaf in self._leaves.items()}
+        self._pairs.reset(current)
         ids = sorted(self._leaves)
         live: dict[NodeKey, tuple[Component, ...]] = {}
         self._root = self._node(ids, live) if ids else ()
-        current = {(r, leaf.version) for r, leaf in self._leaves.items()}
         self._cache = {k: v for k, v in (self._cache | live).items() if current.issuperset(k)}
-        self._memo = {k: v for k, v in self._memo.items()
-                      if all((r, ver) in current for side in k for r, ver, _ in side)}
         n = self._stats.fusions_total - before
         self._stats.fusions_last_update = n
         return n
@@ -379,7 +285,7 @@ class MergeTree:
             merged = False
             for i, a in enumerate(lefts):
                 for j, b in enumerate(rights):
-                    t = self._fuse(a, b)
+                    t = self._pairs.fuse(a, b)
                     if t is not None:
                         lefts[i] = self._combine(a, b, t)
                         del rights[j]
@@ -388,197 +294,6 @@ class MergeTree:
                 if merged:
                     break
         return tuple(sorted(lefts + rights, key=_order))
-
-    def _fuse(self, a: Component, b: Component) -> Pose2 | None:
-        """Transform of b's frame into a's frame if verified, else None.
-
-        With ``track_growth`` set, a transform accepted for older versions of the same
-        robots' maps is re-verified first (by the tracker, or else a score); the global
-        alignment runs only when that fails or when either map has grown by more than
-        that factor since it was aligned, so that new evidence still gets a full search.
-        Likewise a pair that failed is not tried again until either side has grown by
-        that factor (:meth:`refresh` retries everything).
-        """
-        ids_a, ids_b = tuple(sorted(a.members)), tuple(sorted(b.members))
-        sizes = (self._size(a), self._size(b))
-        failed = self._failed.get((ids_a, ids_b))
-        if failed is not None and self._track_growth > 1.0 and all(
-                now <= self._track_growth * then
-                for now, then in zip(sizes, failed, strict=True)):
-            self._tracked = True  # the result depends on history: refresh() when quiet
-            return None  # failed before, and neither side has grown enough to retry
-        t = self._fuse_fresh(a, b, ids_a, ids_b)
-        if t is None:
-            self._failed[(ids_a, ids_b)] = sizes
-        else:
-            self._failed.pop((ids_a, ids_b), None)
-        return t
-
-    def _sig(self, c: Component) -> _Sig:
-        """What a component's grid is a pure function of: members, versions, placements."""
-        return tuple((r, self._leaves[r].version, c.members[r]) for r in sorted(c.members))
-
-    def _aligned(self, sig_a: _Sig, sig_b: _Sig, a: OccupancyGrid, b: OccupancyGrid
-                 ) -> AlignmentLike:
-        """``align(a, b)``, computed once per pair of grids (a global search is
-        deterministic, so reusing it keeps the result independent of arrival order)."""
-        key = (sig_a, sig_b)
-        res = self._memo.get(key)
-        if res is None:
-            self._stats.fusions_total += 1
-            res = self._memo[key] = self._align(a, b)
-        return res
-
-    def _size(self, c: Component) -> int:
-        return sum(self._leaves[r].known for r in c.members)
-
-    def _fuse_fresh(self, a: Component, b: Component, ids_a: tuple[str, ...],
-                    ids_b: tuple[str, ...]) -> Pose2 | None:
-        found = self._prior_pair(a, b, fresh_only=True)
-        if found is not None:
-            ra, rb, rel = found
-            t = self._reverify(a, b, a.members[ra] @ rel @ b.members[rb].inverse(),
-                               ids_a, ids_b, "tracked")
-            if t is None and (a.size > 1 or b.size > 1):
-                # Mosaics score lower than their parts: track member pairs on their own maps.
-                t = self._track_members(a, b)
-            if t is not None:
-                self._stats.verifications += 1
-                self._tracked = True
-                return t
-        res = self._aligned(self._sig(a), self._sig(b), a.grid, b.grid)
-        if res.accepted:
-            t = res.transform
-            self._remember(a, b, t)
-            self._stats.record(FusionDecision(
-                ids_a, ids_b, True, res.acceptance, res.overlap, "", "align"))
-            return t
-        self._stats.record(FusionDecision(
-            ids_a, ids_b, False, res.acceptance, res.overlap, res.reason, "align"))
-        if a.size > 1 or b.size > 1:
-            t = self._fuse_members(a, b)
-            if t is not None:
-                return t
-        kept = self._prior(a, b, fresh_only=False)
-        if kept is None:
-            return None
-        return self._reverify(a, b, kept, ids_a, ids_b, "kept-last-good", keep=True)
-
-    def _fuse_members(self, a: Component, b: Component) -> Pose2 | None:
-        """Align members' original maps pairwise when the components' mosaics disagree.
-
-        Two SLAM maps of one place are never perfectly consistent, so a mosaic scores
-        lower than its parts; aligning b's robots against a's robots one by one (largest
-        maps first, at most ``member_pairs`` tries) uses the original evidence.
-        """
-        def order(c: Component) -> list[str]:
-            return sorted(c.members, key=lambda r: (-self._leaves[r].known, r))
-
-        pairs = [(ra, rb) for ra in order(a) for rb in order(b)][: self._member_pairs]
-        for ra, rb in pairs:
-            la, lb = self._leaves[ra], self._leaves[rb]
-            res = self._aligned(((ra, la.version, Pose2()),), ((rb, lb.version, Pose2()),),
-                                la.grid, lb.grid)
-            self._stats.record(FusionDecision(
-                (ra,), (rb,), res.accepted, res.acceptance, res.overlap,
-                res.reason, "align-members"))
-            if res.accepted:
-                t = a.members[ra] @ res.transform @ b.members[rb].inverse()
-                self._remember(a, b, t)
-                return t
-        return None
-
-    def _reverify(self, a: Component, b: Component, prior: Pose2, ids_a: tuple[str, ...],
-                  ids_b: tuple[str, ...], source: str, keep: bool = False
-                  ) -> Pose2 | None:
-        """Refine (tracker / keeper) or score a known transform on the current maps."""
-        tracker = self._keeper if keep else self._tracker
-        if tracker is not None:
-            res = tracker(a.grid, b.grid, prior)
-            ok, t, acc, ov, why = (res.accepted, res.transform, res.acceptance, res.overlap,
-                                   res.reason)
-        else:
-            acc, ov = self._score(a.grid, b.grid, prior)
-            ok = acc >= self._keep_acceptance and ov >= self._keep_overlap
-            t, why = prior, "" if ok else f"score {acc:.3f} / overlap {ov:.3f} too low"
-        if ok or keep:
-            self._stats.record(FusionDecision(ids_a, ids_b, ok, acc, ov,
-                                              "" if ok else why, source))
-        if ok and tracker is not None:
-            self._remember(a, b, t)
-        return t if ok else None
-
-    def _remember(self, a: Component, b: Component, t: Pose2) -> None:
-        """Store robot-to-robot transforms implied by an accepted a<-b alignment."""
-        for ra, ta in a.members.items():
-            for rb, tb in b.members.items():
-                rel = ta.inverse() @ t @ tb  # rb's map frame -> ra's map frame
-                la, lb = self._leaves[ra], self._leaves[rb]
-                ka, kb = la.known, lb.known
-                self._good[(ra, rb)] = _Good(rel, la.version, lb.version, ka, kb)
-                self._good[(rb, ra)] = _Good(rel.inverse(), lb.version, la.version, kb, ka)
-
-    def _track_members(self, a: Component, b: Component) -> Pose2 | None:
-        """Re-verify earlier member-pair transforms on the robots' own maps (b into a).
-
-        Largest maps first, at most ``member_pairs`` tries, as :meth:`_fuse_members`.
-        """
-        if self._tracker is None:
-            return None
-        size = {r: self._leaves[r].known for r in (*a.members, *b.members)}
-        pairs = sorted(self._prior_pairs(a, b, fresh_only=True),
-                       key=lambda p: (-size[p[0]] - size[p[1]], p[0], p[1]))
-        for ra, rb, rel in pairs[: self._member_pairs]:
-            res = self._tracker(self._leaves[ra].grid, self._leaves[rb].grid, rel)
-            self._stats.record(FusionDecision((ra,), (rb,), res.accepted, res.acceptance,
-                                              res.overlap, res.reason, "tracked-members"))
-            if res.accepted:
-                t = a.members[ra] @ res.transform @ b.members[rb].inverse()
-                self._remember(a, b, t)
-                return t
-        return None
-
-    def _prior(self, a: Component, b: Component, fresh_only: bool) -> Pose2 | None:
-        """A transform accepted earlier between a member of a and one of b (b into a)."""
-        found = self._prior_pair(a, b, fresh_only)
-        if found is None:
-            return None
-        ra, rb, rel = found
-        return a.members[ra] @ rel @ b.members[rb].inverse()
-
-    def _prior_pair(self, a: Component, b: Component, fresh_only: bool
-                    ) -> tuple[str, str, Pose2] | None:
-        """The first of :meth:`_prior_pairs` (sorted by robot ids), or None."""
-        return next(iter(self._prior_pairs(a, b, fresh_only)), None)
-
-    def _prior_pairs(self, a: Component, b: Component, fresh_only: bool
-                     ) -> list[tuple[str, str, Pose2]]:
-        """``(ra, rb, rb's frame into ra's)`` accepted earlier.
-
-        For keeping a last good transform, only evidence from older map versions counts,
-        so that the same set of maps gives the same result whatever order they arrived
-        in. With ``fresh_only`` (tracking, history-dependent by nature and undone by
-        :meth:`refresh`), any earlier evidence counts, if neither map has grown by more
-        than ``track_growth`` since.
-        """
-        if fresh_only and self._track_growth <= 1.0:
-            return []
-        out = []
-        for ra in sorted(a.members):
-            for rb in sorted(b.members):
-                good = self._good.get((ra, rb))
-                if good is None:
-                    continue
-                la, lb = self._leaves[ra], self._leaves[rb]
-                if not fresh_only and (good.va, good.vb) == (la.version, lb.version):
-                    continue  # (tracking is history-dependent anyway; refresh undoes it)
-                if fresh_only and (
-                    la.known > self._track_growth * good.known_a
-                    or lb.known > self._track_growth * good.known_b
-                ):
-                    continue
-                out.append((ra, rb, good.rel))
-        return out
 
     def _combine(self, a: Component, b: Component, t: Pose2) -> Component:
         members = dict(a.members)

@@ -1,0 +1,251 @@
+"""How the merge tree fuses two components: tracking known transforms, global alignment
+(once per pair of grids), members' own maps when mosaics disagree, and the last good
+transform kept after a rejection (see :mod:`mrgs.complete.tree` for the design)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from mrgs.complete.types import (
+    Aligner,
+    AlignmentLike,
+    Component,
+    FusionDecision,
+    Good,
+    Leaf,
+    Scorer,
+    Sig,
+    Stats,
+    Tracker,
+)
+from mrgs.geometry import Pose2
+from mrgs.grid import OccupancyGrid
+
+__all__ = ["PairFuser"]
+
+
+class PairFuser:
+    """Fuses pairs of components over the tree's leaves, remembering accepted transforms.
+
+    Args: as :class:`mrgs.complete.tree.MergeTree`; ``leaves`` and ``stats`` are the tree's
+    own (shared, not copied).
+    """
+
+    def __init__(self, leaves: Mapping[str, Leaf], stats: Stats, aligner: Aligner,
+                 scorer: Scorer, keep_acceptance: float, keep_overlap: float,
+                 track_growth: float, tracker: Tracker | None, keeper: Tracker | None,
+                 member_pairs: int) -> None:
+        self.leaves = leaves
+        self.stats = stats
+        self._align = aligner
+        self._score = scorer
+        self._keep_acceptance = keep_acceptance
+        self._keep_overlap = keep_overlap
+        self.track_growth = track_growth
+        self._tracker = tracker
+        self._keeper = keeper if keeper is not None else tracker
+        self._member_pairs = member_pairs
+        #: (robot a, robot b) -> the last accepted transform of b's frame into a's.
+        self.good: dict[tuple[str, str], Good] = {}
+        self._memo: dict[tuple[Sig, Sig], AlignmentLike] = {}
+        # (ids of a, ids of b) -> known cells of each side when their fusion first failed
+        self._failed: dict[tuple[tuple[str, ...], tuple[str, ...]], tuple[int, int]] = {}
+        #: Whether a result since the last :meth:`reset` depends on history.
+        self.tracked = False
+
+    def reset(self, current: set[tuple[str, int]]) -> None:
+        """A new build: forget global alignments of map versions no longer held."""
+        self.tracked = False
+        self._memo = {k: v for k, v in self._memo.items()
+                      if all((r, ver) in current for side in k for r, ver, _ in side)}
+
+    def fuse(self, a: Component, b: Component) -> Pose2 | None:
+        """Transform of b's frame into a's frame if verified, else None.
+
+        With ``track_growth`` set, a transform accepted for older versions of the same
+        robots' maps is re-verified first (by the tracker, or else a score); the global
+        alignment runs only when that fails or when either map has grown by more than
+        that factor since it was aligned, so that new evidence still gets a full search.
+        Likewise a pair that failed is not tried again until either side has grown by
+        that factor (``MergeTree.refresh`` retries everything).
+        """
+        ids_a, ids_b = tuple(sorted(a.members)), tuple(sorted(b.members))
+        sizes = (self._size(a), self._size(b))
+        failed = self._failed.get((ids_a, ids_b))
+        if failed is not None and self.track_growth > 1.0 and all(
+                now <= self.track_growth * then
+                for now, then in zip(sizes, failed, strict=True)):
+            self.tracked = True  # the result depends on history: refresh() when quiet
+            return None  # failed before, and neither side has grown enough to retry
+        t = self._fuse_fresh(a, b, ids_a, ids_b)
+        if t is None:
+            self._failed[(ids_a, ids_b)] = sizes
+        else:
+            self._failed.pop((ids_a, ids_b), None)
+        return t
+
+    def _sig(self, c: Component) -> Sig:
+        """What a component's grid is a pure function of: members, versions, placements."""
+        return tuple((r, self.leaves[r].version, c.members[r]) for r in sorted(c.members))
+
+    def _aligned(self, sig_a: Sig, sig_b: Sig, a: OccupancyGrid, b: OccupancyGrid
+                 ) -> AlignmentLike:
+        """``align(a, b)``, computed once per pair of grids (a global search is
+        deterministic, so reusing it keeps the result independent of arrival order)."""
+        key = (sig_a, sig_b)
+        res = self._memo.get(key)
+        if res is None:
+            self.stats.fusions_total += 1
+            res = self._memo[key] = self._align(a, b)
+        return res
+
+    def _size(self, c: Component) -> int:
+        return sum(self.leaves[r].known for r in c.members)
+
+    def _fuse_fresh(self, a: Component, b: Component, ids_a: tuple[str, ...],
+                    ids_b: tuple[str, ...]) -> Pose2 | None:
+        found = self._prior_pair(a, b, fresh_only=True)
+        if found is not None:
+            ra, rb, rel = found
+            t = self._reverify(a, b, a.members[ra] @ rel @ b.members[rb].inverse(),
+                               ids_a, ids_b, "tracked")
+            if t is None and (a.size > 1 or b.size > 1):
+                # Mosaics score lower than their parts: track member pairs on their own maps.
+                t = self._track_members(a, b)
+            if t is not None:
+                self.stats.verifications += 1
+                self.tracked = True
+                return t
+        res = self._aligned(self._sig(a), self._sig(b), a.grid, b.grid)
+        if res.accepted:
+            t = res.transform
+            self._remember(a, b, t)
+            self.stats.record(FusionDecision(
+                ids_a, ids_b, True, res.acceptance, res.overlap, "", "align"))
+            return t
+        self.stats.record(FusionDecision(
+            ids_a, ids_b, False, res.acceptance, res.overlap, res.reason, "align"))
+        if a.size > 1 or b.size > 1:
+            t = self._fuse_members(a, b)
+            if t is not None:
+                return t
+        kept = self._prior(a, b, fresh_only=False)
+        if kept is None:
+            return None
+        return self._reverify(a, b, kept, ids_a, ids_b, "kept-last-good", keep=True)
+
+    def _fuse_members(self, a: Component, b: Component) -> Pose2 | None:
+        """Align members' original maps pairwise when the components' mosaics disagree.
+
+        Two SLAM maps of one place are never perfectly consistent, so a mosaic scores
+        lower than its parts; aligning b's robots against a's robots one by one (largest
+        maps first, at most ``member_pairs`` tries) uses the original evidence.
+        """
+        def order(c: Component) -> list[str]:
+            return sorted(c.members, key=lambda r: (-self.leaves[r].known, r))
+
+        pairs = [(ra, rb) for ra in order(a) for rb in order(b)][: self._member_pairs]
+        for ra, rb in pairs:
+            la, lb = self.leaves[ra], self.leaves[rb]
+            res = self._aligned(((ra, la.version, Pose2()),), ((rb, lb.version, Pose2()),),
+                                la.grid, lb.grid)
+            self.stats.record(FusionDecision(
+                (ra,), (rb,), res.accepted, res.acceptance, res.overlap,
+                res.reason, "align-members"))
+            if res.accepted:
+                t = a.members[ra] @ res.transform @ b.members[rb].inverse()
+                self._remember(a, b, t)
+                return t
+        return None
+
+    def _reverify(self, a: Component, b: Component, prior: Pose2, ids_a: tuple[str, ...],
+                  ids_b: tuple[str, ...], source: str, keep: bool = False
+                  ) -> Pose2 | None:
+        """Refine (tracker / keeper) or score a known transform on the current maps."""
+        tracker = self._keeper if keep else self._tracker
+        if tracker is not None:
+            res = tracker(a.grid, b.grid, prior)
+            ok, t, acc, ov, why = (res.accepted, res.transform, res.acceptance, res.overlap,
+                                   res.reason)
+        else:
+            acc, ov = self._score(a.grid, b.grid, prior)
+            ok = acc >= self._keep_acceptance and ov >= self._keep_overlap
+            t, why = prior, "" if ok else f"score {acc:.3f} / overlap {ov:.3f} too low"
+        if ok or keep:
+            self.stats.record(FusionDecision(ids_a, ids_b, ok, acc, ov,
+                                              "" if ok else why, source))
+        if ok and tracker is not None:
+            self._remember(a, b, t)
+        return t if ok else None
+
+    def _remember(self, a: Component, b: Component, t: Pose2) -> None:
+        """Store robot-to-robot transforms implied by an accepted a<-b alignment."""
+        for ra, ta in a.members.items():
+            for rb, tb in b.members.items():
+                rel = ta.inverse() @ t @ tb  # rb's map frame -> ra's map frame
+                la, lb = self.leaves[ra], self.leaves[rb]
+                ka, kb = la.known, lb.known
+                self.good[(ra, rb)] = Good(rel, la.version, lb.version, ka, kb)
+                self.good[(rb, ra)] = Good(rel.inverse(), lb.version, la.version, kb, ka)
+
+    def _track_members(self, a: Component, b: Component) -> Pose2 | None:
+        """Re-verify earlier member-pair transforms on the robots' own maps (b into a).
+
+        Largest maps first, at most ``member_pairs`` tries, as :meth:`_fuse_members`.
+        """
+        if self._tracker is None:
+            return None
+        size = {r: self.leaves[r].known for r in (*a.members, *b.members)}
+        pairs = sorted(self._prior_pairs(a, b, fresh_only=True),
+                       key=lambda p: (-size[p[0]] - size[p[1]], p[0], p[1]))
+        for ra, rb, rel in pairs[: self._member_pairs]:
+            res = self._tracker(self.leaves[ra].grid, self.leaves[rb].grid, rel)
+            self.stats.record(FusionDecision((ra,), (rb,), res.accepted, res.acceptance,
+                                              res.overlap, res.reason, "tracked-members"))
+            if res.accepted:
+                t = a.members[ra] @ res.transform @ b.members[rb].inverse()
+                self._remember(a, b, t)
+                return t
+        return None
+
+    def _prior(self, a: Component, b: Component, fresh_only: bool) -> Pose2 | None:
+        """A transform accepted earlier between a member of a and one of b (b into a)."""
+        found = self._prior_pair(a, b, fresh_only)
+        if found is None:
+            return None
+        ra, rb, rel = found
+        return a.members[ra] @ rel @ b.members[rb].inverse()
+
+    def _prior_pair(self, a: Component, b: Component, fresh_only: bool
+                    ) -> tuple[str, str, Pose2] | None:
+        """The first of :meth:`_prior_pairs` (sorted by robot ids), or None."""
+        return next(iter(self._prior_pairs(a, b, fresh_only)), None)
+
+    def _prior_pairs(self, a: Component, b: Component, fresh_only: bool
+                     ) -> list[tuple[str, str, Pose2]]:
+        """``(ra, rb, rb's frame into ra's)`` accepted earlier.
+
+        For keeping a last good transform, only evidence from older map versions counts,
+        so that the same set of maps gives the same result whatever order they arrived
+        in. With ``fresh_only`` (tracking, history-dependent by nature and undone by
+        ``MergeTree.refresh``), any earlier evidence counts, if neither map has grown by more
+        than ``track_growth`` since.
+        """
+        if fresh_only and self.track_growth <= 1.0:
+            return []
+        out = []
+        for ra in sorted(a.members):
+            for rb in sorted(b.members):
+                good = self.good.get((ra, rb))
+                if good is None:
+                    continue
+                la, lb = self.leaves[ra], self.leaves[rb]
+                if not fresh_only and (good.va, good.vb) == (la.version, lb.version):
+                    continue  # (tracking is history-dependent anyway; refresh undoes it)
+                if fresh_only and (
+                    la.known > self.track_growth * good.known_a
+                    or lb.known > self.track_growth * good.known_b
+                ):
+                    continue
+                out.append((ra, rb, good.rel))
+        return out
