@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import logging
 import math
+import os
+import threading
 from enum import StrEnum
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -413,19 +415,38 @@ def save_map(
     pixels = pixels_from_cells(
         image_rows_to_grid_rows(grid.data), map_mode, occupied_thresh, free_thresh, negate
     )
-    if fmt == "pgm":
-        if pixels.alpha is not None:
-            log.warning("%s: scale mode needs transparency; PGM drops it, so unknown cells "
-                        "will load as known. Use image_format='png'.", image_path)
-        write_pgm(image_path, pixels.colour, 255)
-    else:
-        _write_with_pillow(image_path, pixels, fmt)
-    text = _map_yaml(image_path.name, map_mode, grid, occupied_thresh, free_thresh, negate)
+    # Each file is written beside its name and renamed into place, so that a reader (a
+    # teammate's dashboard, a mission checking convergence) never sees a partial file.
+    tmp_image = _temp_beside(image_path)
     try:
-        ypath.write_text(text)
+        if fmt == "pgm":
+            if pixels.alpha is not None:
+                log.warning("%s: scale mode needs transparency; PGM drops it, so unknown "
+                            "cells will load as known. Use image_format='png'.", image_path)
+            write_pgm(tmp_image, pixels.colour, 255)
+        else:
+            _write_with_pillow(tmp_image, pixels, fmt)
+        os.replace(tmp_image, image_path)
+    except MapFileError as exc:
+        raise MapFileError(str(exc).replace(str(tmp_image), str(image_path))) from None
+    except OSError as exc:
+        raise MapFileError(f"{image_path}: cannot write image: {exc.strerror or exc}") from None
+    finally:
+        tmp_image.unlink(missing_ok=True)
+    text = _map_yaml(image_path.name, map_mode, grid, occupied_thresh, free_thresh, negate)
+    tmp_yaml = _temp_beside(ypath)
+    try:
+        tmp_yaml.write_text(text)
+        os.replace(tmp_yaml, ypath)
     except OSError as exc:
         raise MapFileError(f"{ypath}: cannot write map YAML: {exc.strerror or exc}") from None
+    finally:
+        tmp_yaml.unlink(missing_ok=True)
     return ypath
+
+
+def _temp_beside(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
 
 
 def _map_yaml(image: str, mode: MapMode, grid: OccupancyGrid, occupied_thresh: float,
