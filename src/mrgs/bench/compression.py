@@ -377,7 +377,7 @@ def _best_mrgs_ratio(res: DatasetResult) -> float:
 
 
 def targets(results: dict[str, DatasetResult]) -> dict[str, dict[str, Any]]:
-    """Per grid: does one ``mrgs-*`` codec beat ``lzma-slow``'s R and ``lz4``'s E (issue 3)?"""
+    """Per grid: does one ``mrgs-*`` codec beat ``lzma-slow``'s R and ``lz4``'s E?"""
     out: dict[str, dict[str, Any]] = {}
     for key, res in results.items():
         s = {n: c.summary(res.size) for n, c in res.codecs.items()}

@@ -88,7 +88,7 @@ class StreamResult:
     seed_crop: dict[str, int]
 
     def to_json(self) -> dict[str, Any]:
-        """The JSON record of the issue's shape (plus extras)."""
+        """The JSON record of one bag: the seed's Table 5.1 columns, plus extras."""
         def col(c: Column, lt: int) -> dict[str, Any]:
             return {"N": c.n, "Ls": c.ls, "R": round(c.r_mean, 3), "Ds": lt - c.ls,
                     "Tp_ms": round(c.tp_s * 1e3, 3),
