@@ -10,6 +10,7 @@ import numpy as np
 
 from mrgs.dashboard import DashboardState, StatusFolderSource, TransportSource
 from mrgs.status import RobotStatus
+from mrgs.transport import TeamKeys
 
 
 class Clock:
@@ -98,8 +99,10 @@ def test_transport_source_is_a_silent_observer(corridor: Any) -> None:
     state = DashboardState("corridor")
     observer = corridor.observer()
     with TransportSource(observer, corridor.team, corridor.key, state) as src:
-        assert wait_for(state, lambda: len(state.robots()) == 3)  # liveliness history
+        # liveliness tokens are unsigned: no robot shows before a signed status or map
+        assert not state.robots()
         corridor.step(1000.0)
+        assert wait_for(state, lambda: len(state.robots()) == 3)
         corridor.forge()
         corridor.step(1001.0)
         statuses = corridor.step(1002.0)
@@ -163,3 +166,22 @@ def test_late_observer_waits_for_a_keyframe_or_catches_up(corridor: Any) -> None
             {n for n, k in kinds.items() if k == "keyframe"}
     assert silent_t.stats.snapshot().bytes_sent == 0
     assert eager_t.stats.snapshot().bytes_sent > 0  # three signed keyframe requests
+
+
+def test_transport_source_never_shows_names_only_unsigned_tokens_used(corridor: Any) -> None:
+    """Liveliness tokens are unsigned: an invented name stays out of the view; a teammate
+    shows once its signed status or map arrives, with the liveliness it had meanwhile."""
+    state = DashboardState("corridor")
+    ghosts = corridor.hub.connect("ghost-host")
+    keys = TeamKeys(corridor.team)
+    tokens = [ghosts.declare_token(keys.alive(f"ghost{i}")) for i in range(300)]
+    with TransportSource(corridor.observer(), corridor.team, corridor.key, state):
+        statuses = corridor.step(1000.0)
+        assert wait_for(state, lambda: all(state.status(n) is not None for n in statuses))
+        assert wait_for(state, lambda: {r["id"] for r in state.snapshot()["robots"]}
+                        == set(statuses))
+        rows = {r["id"]: r for r in state.snapshot()["robots"]}
+        assert {r["liveness"] for r in rows.values()} == {"alive"}
+        assert not any(n.startswith("ghost") for n in state.robots())
+    for t in tokens:
+        t.close()

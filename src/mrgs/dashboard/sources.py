@@ -42,6 +42,9 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
+#: Unverified names whose liveliness a transport source remembers (oldest dropped).
+MAX_PENDING_ALIVE = 256
+
 #: The file a robot writes into its output folder.
 STATUS_FILE = "status.json"
 #: Sub-folder of a robot's output folder whose ``<robot>.yaml`` maps are shown as local maps.
@@ -356,6 +359,11 @@ class TransportSource(_Service):
         self._asked: dict[str, float] = {}
         self.pull_interval = pull_interval
         self._puller: _StatusPuller | None = None
+        # Liveliness tokens are not signed: with a team key, a name is shown only once a
+        # signed status or map proved it a teammate; until then its liveliness waits here
+        # (bounded, oldest dropped), so invented names never reach the view.
+        self._verified: set[str] = set()
+        self._pending_alive: dict[str, bool] = {}
 
     def start(self) -> Self:
         """Subscribe and start the worker thread."""
@@ -376,14 +384,33 @@ class TransportSource(_Service):
         return self
 
     def _joined(self, key: str) -> None:
-        parts = parse_key(key)
-        if parts is not None and parts.channel == ALIVE:
-            self.state.set_alive(parts.robot, True)
+        self._liveliness(key, True)
 
     def _left(self, key: str) -> None:
+        self._liveliness(key, False)
+
+    def _liveliness(self, key: str, alive: bool) -> None:
         parts = parse_key(key)
-        if parts is not None and parts.channel == ALIVE:
-            self.state.set_alive(parts.robot, False)
+        if parts is None or parts.channel != ALIVE:
+            return
+        with self._lock:
+            if self.team_maps is not None and parts.robot not in self._verified:
+                self._pending_alive.pop(parts.robot, None)
+                self._pending_alive[parts.robot] = alive
+                while len(self._pending_alive) > MAX_PENDING_ALIVE:
+                    self._pending_alive.pop(next(iter(self._pending_alive)))
+                return
+        self.state.set_alive(parts.robot, alive)
+
+    def _verified_robot(self, robot: str) -> None:
+        """``robot`` sent a signed status or map: it is a teammate, show its liveliness."""
+        with self._lock:
+            if robot in self._verified:
+                return
+            self._verified.add(robot)
+            pending = self._pending_alive.pop(robot, None)
+        if pending is not None:
+            self.state.set_alive(robot, pending)
 
     def _count(self, reason: str) -> None:
         with self._lock:
@@ -408,6 +435,7 @@ class TransportSource(_Service):
                 self._count("status_robot_mismatch")
                 return
             self.state.update_status(st)
+            self._verified_robot(st.robot)
             self._catch_up(st.robot, st.epoch)
         elif parts.channel in ("map", "pose") and self.team_maps is not None:
             self.team_maps.receive(sample.payload)  # repair requests are never sent
@@ -419,6 +447,7 @@ class TransportSource(_Service):
             if rm.map is None:
                 continue
             tag = (rm.epoch, rm.version)
+            self._verified_robot(robot)
             if self._versions.get(robot) != tag:
                 self._versions[robot] = tag
                 self.state.update_local_map(robot, rm.map, rm.version)
