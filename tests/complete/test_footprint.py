@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from mrgs.complete.footprint import Teammate, clear_footprints, swept_mask
@@ -93,6 +93,8 @@ def test_a_far_robot_clears_nothing() -> None:
        ox=st.floats(-1.0, 1.0))
 def test_swept_mask_of_a_point_is_the_disc_of_cell_centres(x: float, y: float, r: float,
                                                            ox: float) -> None:
+    # a point on a cell border (up to rounding of x + ox - ox) may fall in either cell
+    assume(all(abs(v / RES - round(v / RES)) > 1e-6 for v in (x, y)))
     g = OccupancyGrid(np.zeros((40, 40), np.int8), RES, Pose2(ox, 0.0, 0.0))
     mask = swept_mask(g, [[x + ox, y]], r)
     rows, cols = np.mgrid[0:40, 0:40]
