@@ -415,6 +415,21 @@ def save_map(
     pixels = pixels_from_cells(
         image_rows_to_grid_rows(grid.data), map_mode, occupied_thresh, free_thresh, negate
     )
+    _write_image(image_path, pixels, fmt)
+    text = _map_yaml(image_path.name, map_mode, grid, occupied_thresh, free_thresh, negate)
+    tmp_yaml = _temp_beside(ypath)
+    try:
+        tmp_yaml.write_text(text)
+        os.replace(tmp_yaml, ypath)
+    except OSError as exc:
+        raise MapFileError(f"{ypath}: cannot write map YAML: {exc.strerror or exc}") from None
+    finally:
+        tmp_yaml.unlink(missing_ok=True)
+    return ypath
+
+
+def _write_image(image_path: Path, pixels: ImagePixels, fmt: str) -> None:
+    """Write a map image beside its name and rename it into place (see :func:`save_map`)."""
     # Each file is written beside its name and renamed into place, so that a reader (a
     # teammate's dashboard, a mission checking convergence) never sees a partial file.
     tmp_image = _temp_beside(image_path)
@@ -433,16 +448,6 @@ def save_map(
         raise MapFileError(f"{image_path}: cannot write image: {exc.strerror or exc}") from None
     finally:
         tmp_image.unlink(missing_ok=True)
-    text = _map_yaml(image_path.name, map_mode, grid, occupied_thresh, free_thresh, negate)
-    tmp_yaml = _temp_beside(ypath)
-    try:
-        tmp_yaml.write_text(text)
-        os.replace(tmp_yaml, ypath)
-    except OSError as exc:
-        raise MapFileError(f"{ypath}: cannot write map YAML: {exc.strerror or exc}") from None
-    finally:
-        tmp_yaml.unlink(missing_ok=True)
-    return ypath
 
 
 def _temp_beside(path: Path) -> Path:
