@@ -115,6 +115,8 @@ class CompleteStatus:
     path: str = ""                  # YAML of the last written complete map, if any
     included: dict[str, int] = field(default_factory=dict)  # robot -> map version included
     included_epochs: dict[str, int] = field(default_factory=dict)  # robot -> its epoch
+    footprint_radius: float = 0.0   # metres of the footprint filter (0: off)
+    footprint_cleared: dict[str, int] = field(default_factory=dict)  # robot -> cells cleared
 
 
 @dataclass

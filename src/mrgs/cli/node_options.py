@@ -1,4 +1,5 @@
-"""The map dam and map stream options, shared by ``mrgs robot`` and ``mrgs mission``.
+"""The map dam, map stream and complete-map options, shared by ``mrgs robot`` and
+``mrgs mission``.
 
 ``mrgs robot`` builds its :class:`~mrgs.dam.DamPolicy` and
 :class:`~mrgs.wire.publisher.StreamConfig` from them; ``mrgs mission`` takes the same
@@ -12,11 +13,15 @@ from typing import Any
 
 from mrgs.cli.args import number
 
+#: :data:`mrgs.footprint.DEFAULT_RADIUS`, not imported here: that loads OpenCV and SciPy
+#: for every command line (a test checks they agree).
+DEFAULT_RADIUS = 0.30
+
 __all__ = ["add_dam_stream_options", "dam_policy", "robot_passthrough", "stream_config"]
 
 
 def add_dam_stream_options(p: argparse.ArgumentParser) -> None:
-    """Add the ``--dam-*`` and ``--stream-*`` options to ``p`` (one argument group)."""
+    """Add the ``--dam-*``, ``--stream-*`` and ``--footprint-radius`` options to ``p``."""
     g = p.add_argument_group("map dam and map stream")
     g.add_argument("--dam-interval", type=number(float, 0), default=5.0, metavar="SECONDS",
                    help="map dam: minimum seconds between published maps (default: 5)")
@@ -44,6 +49,11 @@ def add_dam_stream_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--stream-digest-interval", type=number(float, 0), default=30.0,
                    metavar="SECONDS",
                    help="map stream: a digest after this many idle seconds (default: 30)")
+    c = p.add_argument_group("complete map")
+    c.add_argument("--footprint-radius", type=number(float, 0), default=DEFAULT_RADIUS,
+                   metavar="METRES",
+                   help="clear the robots' bodies from the complete map within this many "
+                        f"metres of their trajectories (default: {DEFAULT_RADIUS}; 0 = off)")
 
 
 def dam_policy(args: argparse.Namespace) -> Any:
@@ -71,7 +81,7 @@ def stream_config(args: argparse.Namespace) -> Any:
 
 
 def robot_passthrough(args: argparse.Namespace) -> tuple[str, ...]:
-    """The ``mrgs robot`` flags that repeat the dam and stream options of ``args``.
+    """The ``mrgs robot`` flags that repeat the dam, stream and complete-map options.
 
     Only options that differ from their defaults are written, so a mission without
     them starts its robots exactly as before.

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mrgs.dam import DamPolicy
+from mrgs.footprint import DEFAULT_RADIUS
 from mrgs.node.poses import PosePolicy
 from mrgs.wire import StreamConfig
 
@@ -47,6 +48,9 @@ class NodeConfig:
     per_sender: int = 256
     local_queue: int = 16
     resume: bool = True
+    #: Teammates' bodies cleared from the complete map written and handed to listeners
+    #: within this many metres of their trajectories (:mod:`mrgs.footprint`; 0: off).
+    footprint_radius: float = DEFAULT_RADIUS
 
     @property
     def maps_own(self) -> bool:

@@ -52,6 +52,7 @@ from mrgs.node.status_service import StatusService, status_key
 from mrgs.node.store import StateStore
 from mrgs.node.stream import MapStream
 from mrgs.node.traffic import MeteredTransport, TrafficMeter
+from mrgs.node.trails import render_footprints
 from mrgs.status import CompleteStatus, RobotStatus, pose_dict
 from mrgs.transport import Handle, Sample, Transport
 from mrgs.tree import MergeTree
@@ -309,7 +310,16 @@ class RobotNode:
     # ------------------------------------------------------------------ fusion
 
     def _on_fusion(self, res: FusionResult) -> None:
-        """Fusion thread: record the new complete map and queue it for writing."""
+        """Fusion thread: record the new complete map and queue it for writing.
+
+        The map written and handed to listeners has the robots' footprints cleared
+        (:func:`~mrgs.node.trails.render_footprints`); the tree's maps stay as they are.
+        """
+        try:
+            res, fp = render_footprints(res, self.stream.trails)
+        except MrgsError as exc:   # never lose the map: write it unfiltered
+            log.warning("footprint filter skipped: %s", exc)
+            fp = None
         c = res.complete
         own_poses: dict[str, Pose2] = {}
         poses: dict[str, dict[str, float]] = {}
@@ -333,6 +343,8 @@ class RobotNode:
             origin=list(c.grid.origin), included={r: v for r, (_, v) in tags.items()},
             included_epochs={r: e for r, (e, _) in tags.items()},
             version=(prev.version + 1) if prev else 1, path=prev.path if prev else "",
+            footprint_radius=self.stream.trails.radius,
+            footprint_cleared={} if fp is None else fp.cleared,
         )
         self.book.fused(res, status)
         if self.writer is not None:

@@ -8,7 +8,8 @@ queues nothing that is not signed; the node loop calls the rest.
 Besides maps it sends the robot's pose when the pose policy says so
 (:class:`~mrgs.node.poses.PoseSender`: rate, deadband, heartbeat), digests when they can
 help (:class:`~mrgs.node.digests.DigestSchedule`), and keeps the teammates' poses from
-their pose messages (:class:`~mrgs.node.poses.TeamPoses`).
+their pose messages (:class:`~mrgs.node.poses.TeamPoses`) and every robot's trajectory
+for the complete map's footprint filter (:class:`~mrgs.node.trails.Trails`).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from mrgs.node.pull import Puller
 from mrgs.node.sender import Sender
 from mrgs.node.sources import SourceItem, SourcePose
 from mrgs.node.store import StateStore
+from mrgs.node.trails import Trails
 from mrgs.status import CompressionStatus
 from mrgs.transport import MAP_QOS, QoS, Query, Transport
 from mrgs.transport.base import Congestion, Priority, channel_of
@@ -96,6 +98,7 @@ class MapStream:
         self._puller: Puller | None = None
         self.pose_sender = PoseSender(cfg.poses)
         self.team_poses = TeamPoses()
+        self.trails = Trails(cfg.footprint_radius)
         self.digests = DigestSchedule(cfg.digest_quiet, cfg.digest_rare)
         self._alive_seen: set[str] = set()
 
@@ -187,9 +190,11 @@ class MapStream:
         if isinstance(item, SourcePose):
             self.pose = item.pose
             self.pose_sender.update(item.pose, item.stamp)
+            self.trails.add(self.cfg.robot_id, item.pose)
             return
         if item.pose is not None:
             self.pose = item.pose
+            self.trails.add(self.cfg.robot_id, item.pose)
         self._stamp_at = (item.stamp, time.monotonic())
         out = self.dam.offer(item.grid, item.pose, item.stamp)
         if out is not None:
@@ -237,8 +242,10 @@ class MapStream:
             out = self.team.apply(msg, time.monotonic())
             rx = self.team.receivers.get(msg.robot_id)
             pose = None if rx is None else rx.pose
-        if msg.kind == Kind.POSE and pose is not None:
-            self.team_poses.received(msg.robot_id, pose, msg.stamp, time.time())
+        if pose is not None:
+            self.trails.add(msg.robot_id, pose)   # its pose and map messages' poses
+            if msg.kind == Kind.POSE:
+                self.team_poses.received(msg.robot_id, pose, msg.stamp, time.time())
         for data in out:
             kind = peek_kind(data)[0]
             if kind == Kind.REQUEST:
