@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -107,3 +108,67 @@ def test_render_without_trails_or_radius_is_the_input() -> None:
     off = Trails(0.0)
     off.add("a", Pose2())
     assert render_footprints(res, off) == (res, None)
+
+
+def _spot(world: OccupancyGrid) -> tuple[int, int]:
+    """A free cell 0.15-0.25 m from a wall (so the wall is inside the footprint disc)."""
+    from scipy.ndimage import distance_transform_edt
+
+    occ = world.data >= 65
+    dist = distance_transform_edt(~occ) * world.resolution
+    rows, cols = np.nonzero((world.data == 0) & (dist >= 0.15) & (dist <= 0.25))
+    return int(rows[len(rows) // 2]), int(cols[len(cols) // 2])
+
+
+def test_node_clears_a_teammate_from_the_map_it_writes(tmp_path: Path) -> None:
+    """r2 stood where r1's map holds a speck; r1's written map loses it, keeps the wall."""
+    from mrgs.dam import DamPolicy
+    from mrgs.io.mapfile import load_map
+    from mrgs.node.robot import NodeConfig, RobotNode
+    from mrgs.node.sources import SourceMap, SourcePose, load_source, parse_source
+    from mrgs.transport import MemoryHub
+
+    from .test_robot import KEY, bag, running, wait_for
+
+    world = [i for i in load_source(parse_source(bag(1)), "w/map")
+             if isinstance(i, SourceMap)][-1].grid
+    r, c = _spot(world)
+    p = Pose2(*(float(v) for v in world.cell_centers([r], [c])[0]), 0.0)
+    seen = world.data.copy()
+    seen[r:r + 2, c:c + 2] = 100                 # r2's body in r1's map
+    speck = np.zeros(world.shape, np.bool_)
+    speck[r:r + 2, c:c + 2] = True
+    near = (np.hypot(*(world.cell_centers(*np.indices(world.shape).reshape(2, -1))
+                       - [p.x, p.y]).T).reshape(world.shape) <= 0.3)
+    wall = near & (world.data >= 65)
+    assert wall.any() and not (speck & wall).any()
+    sources = {"r1": [SourceMap(1.0, world.with_data(seen), Pose2(p.x + 3, p.y, 0))],
+               "r2": [SourcePose(0.5, p), SourceMap(1.0, world, p)]}
+    hub = MemoryHub()
+    nodes = [RobotNode(NodeConfig(robot_id=rid, team="t", key=KEY, out=tmp_path / rid,
+                                  speed=0, dam=DamPolicy.every_map(), status_interval=0.3),
+                       hub.connect(rid), src) for rid, src in sources.items()]
+    with running(nodes):
+        assert wait_for(lambda: all(
+            (st := n.status().complete) is not None and len(st.placed) == 2
+            for n in nodes), 120)
+    r1 = nodes[0]
+    st = r1.status().complete
+    assert st is not None and st.footprint_radius == 0.3
+    assert st.footprint_cleared.get("r2", 0) >= 3
+    body, walls = world.cell_centers(*np.nonzero(speck)), world.cell_centers(*np.nonzero(wall))
+    out = load_map(tmp_path / "r1" / "complete.yaml")
+    assert (_at(out, body) == 0).sum() >= 3                 # the body is gone
+    assert (_at(out, walls) == 100).mean() >= 0.9           # the wall stays
+    # what r1 holds and the maps it writes are the originals
+    held = r1.team.get("r2")
+    assert held is not None and held.map is not None
+    assert (_at(held.map, body) == 0).all() and (_at(held.map, walls) == 100).all()
+    assert r1.publisher is not None and r1.publisher.current is not None
+    assert (_at(r1.publisher.current, body) == 100).all()
+    assert (_at(load_map(tmp_path / "r1" / "maps" / "r1.yaml"), body) == 100).all()
+
+
+def _at(grid: OccupancyGrid, xy: np.ndarray) -> np.ndarray:
+    cells = grid.world_to_cell(xy)
+    return grid.data[cells[:, 0], cells[:, 1]]
