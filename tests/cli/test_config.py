@@ -27,12 +27,12 @@ ROBOT = ["robot", "--robot-id", "r1", "--team", "lab", "--team-key-file", "team.
          "--stream-tile", "64", "--stream-codec", "zstd-3", "--stream-codec", "lz4",
          "--stream-keyframe-codec", "zstd-19", "--stream-large-cells", "1000",
          "--stream-keyframe-every", "5", "--stream-keyframe-interval", "12.5",
-         "--stream-digest-interval", "0"]
+         "--stream-digest-interval", "0", "--footprint-radius", "0.25"]
 MISSION = ["mission", "--dataset", "logs/intel.clf", "--robots", "4", "--mode", "mixed",
            "--speed", "0", "--out", "runs/m1", "--json", "runs/m1.json", "--timeout", "300",
            "--every", "40", "--method", "features", "--dashboard", "--port", "9000",
            "--linger", "2", "--dam-interval", "1", "--dam-min-change", "0",
-           "--stream-codec", "mrgs-cm", "--stream-tile", "16"]
+           "--stream-codec", "mrgs-cm", "--stream-tile", "16", "--footprint-radius", "0"]
 
 
 def resolved(argv: list[str]) -> argparse.Namespace:
@@ -123,14 +123,16 @@ def test_mission_passes_dam_and_stream_options_to_its_robots(tmp_path: Path) -> 
     robot = resolved(argv[argv.index("robot"):])
     for dest in ("dam_interval", "dam_min_change", "stream_codec", "stream_tile",
                  "stream_keyframe_codec", "stream_large_cells", "stream_keyframe_every",
-                 "stream_keyframe_interval", "stream_digest_interval", "stream_large_codec"):
+                 "stream_keyframe_interval", "stream_digest_interval", "stream_large_codec",
+                 "footprint_radius"):
         assert getattr(robot, dest) == getattr(ns, dest), dest
     assert robot.dam_interval == 1.0 and robot.stream_codec == ["mrgs-cm"]
+    assert robot.footprint_radius == 0.0     # the filter turned off for the whole team
     # a mission without them starts its robots exactly as before
     plain = robot_argv(RobotPlan("robot1", "distributed", "a.bag"),
                        MissionConfig(out=tmp_path, robot_args=robot_passthrough(
                            resolved(["mission"]))), "team", tmp_path / "k", 7000, [])
-    assert not any(a.startswith(("--dam-", "--stream-")) for a in plain)
+    assert not any(a.startswith(("--dam-", "--stream-", "--footprint-")) for a in plain)
 
 
 def test_robot_builds_its_stream_config_from_the_options() -> None:

@@ -456,6 +456,7 @@ USAGE = [
     (["robot", "--every", "0"], "--every"),
     (["robot", "--speed", "nan"], "--speed"),
     (["robot", "--dam-interval", "-1"], "--dam-interval"),
+    (["robot", "--footprint-radius", "-0.1"], "--footprint-radius"),
     (["robot", "--dam-min-change", "-5"], "--dam-min-change"),
     (["robot", "--duration", "0"], "--duration"),
     (["robot", "--ros2-domain", "300"], "--ros2-domain"),
