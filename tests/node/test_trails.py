@@ -7,15 +7,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from mrgs.tree import CompleteMap
 
 from mrgs.cli.node_options import DEFAULT_RADIUS as CLI_RADIUS
+from mrgs.complete.footprint import DEFAULT_RADIUS
 from mrgs.errors import ConfigError
-from mrgs.footprint import DEFAULT_RADIUS
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 from mrgs.node.fusion_worker import FusionResult
 from mrgs.node.trails import Trail, Trails, render_footprints
-from mrgs.tree import CompleteMap
 
 RES = 0.05
 

@@ -13,7 +13,7 @@ from typing import Any
 
 from mrgs.cli.args import number
 
-#: :data:`mrgs.footprint.DEFAULT_RADIUS`, not imported here: that loads OpenCV and SciPy
+#: :data:`mrgs.complete.footprint.DEFAULT_RADIUS`, not imported here: that loads OpenCV and SciPy
 #: for every command line (a test checks they agree).
 DEFAULT_RADIUS = 0.30
 

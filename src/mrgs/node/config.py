@@ -5,8 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mrgs.complete.footprint import DEFAULT_RADIUS
 from mrgs.dam import DamPolicy
-from mrgs.footprint import DEFAULT_RADIUS
 from mrgs.node.poses import PosePolicy
 from mrgs.wire import StreamConfig
 
@@ -49,7 +49,7 @@ class NodeConfig:
     local_queue: int = 16
     resume: bool = True
     #: Teammates' bodies cleared from the complete map written and handed to listeners
-    #: within this many metres of their trajectories (:mod:`mrgs.footprint`; 0: off).
+    #: within this many metres of their trajectories (:mod:`mrgs.complete.footprint`; 0: off).
     footprint_radius: float = DEFAULT_RADIUS
 
     @property

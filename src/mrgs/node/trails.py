@@ -10,7 +10,7 @@ still covers all of it (coarser, never cut short).
 
 :func:`render_footprints` is the rendering step: each placed robot's trail composed
 with its transform into the complete map, its own map, and
-:func:`mrgs.footprint.clear_footprints`. It returns a new result; the maps the merge
+:func:`mrgs.complete.footprint.clear_footprints`. It returns a new result; the maps the merge
 tree holds and the complete map it rendered are never changed.
 """
 
@@ -22,8 +22,8 @@ from dataclasses import replace
 
 import numpy as np
 
+from mrgs.complete.footprint import FootprintResult, Teammate, clear_footprints
 from mrgs.errors import ConfigError
-from mrgs.footprint import FootprintResult, Teammate, clear_footprints
 from mrgs.geometry import FloatArray, Pose2
 from mrgs.node.fusion_worker import FusionResult
 
