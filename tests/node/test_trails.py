@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from mrgs.tree import CompleteMap
 
 from mrgs.cli.node_options import DEFAULT_RADIUS as CLI_RADIUS
 from mrgs.complete.footprint import DEFAULT_RADIUS
+from mrgs.complete.tree import CompleteMap
 from mrgs.errors import ConfigError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
