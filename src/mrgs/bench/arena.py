@@ -258,8 +258,10 @@ def _paths(args: argparse.Namespace, slams: Sequence[str]
     from mrgs.datasets import shared_data_dir
 
     root = Path(args.data) if args.data else shared_data_dir()
-    if root is None or not root.is_dir():
+    if root is None:
         raise ConfigError("shared data folder not found: set MRGS_DATA or pass --data DIR")
+    if not root.is_dir():
+        raise ConfigError(f"--data {root}: no such folder")
     bags = {s: [root / BAGS.format(slam=s, robot=i) for i in (1, 2)] for s in slams}
     layout = Path(args.layout) if args.layout else root / LAYOUT
     for p in [*(b for pair in bags.values() for b in pair), layout]:
