@@ -21,11 +21,18 @@ def _sent(s: DigestSchedule, until: float, events: dict[float, str],
     return out
 
 
-def test_one_summary_after_a_burst_of_changes_then_rarely() -> None:
+def test_summaries_after_a_burst_back_off_then_come_rarely() -> None:
     s = DigestSchedule(quiet=2.0, rare=60.0)
-    sent = _sent(s, 200.0, {1.0: "change", 2.0: "change", 3.0: "change"})
+    sent = _sent(s, 250.0, {1.0: "change", 2.0: "change", 3.0: "change"})
     assert sent[0] == (5.0, DigestKind.SUMMARY)
-    assert [t for t, _ in sent] == [5.0, 65.0, 125.0, 185.0]
+    # gaps 2, 4, 8, 16, 32 after the burst, then one every rare period
+    assert [t for t, _ in sent] == [5.0, 9.0, 17.0, 33.0, 65.0, 125.0, 185.0, 245.0]
+
+
+def test_a_change_restarts_the_back_off() -> None:
+    s = DigestSchedule(quiet=2.0, rare=60.0)
+    sent = _sent(s, 30.0, {1.0: "change", 10.0: "change"})
+    assert [t for t, _ in sent] == [3.0, 7.0, 12.0, 16.0, 24.0]
 
 
 def test_a_join_brings_a_full_digest() -> None:

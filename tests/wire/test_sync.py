@@ -371,3 +371,31 @@ def test_summary_digest_repairs_a_lost_delta_with_the_delta_itself(
     team.receive(reply[0], 2.2)
     assert _exact(_map(team), grown)
     assert team.receive(pub.digest(3.0, summary=True), 3.0) == []  # in sync: silence
+
+
+def test_an_unanswered_repair_request_is_asked_again_with_a_doubling_gap(
+        make_map: Callable[..., OccupancyGrid], grow_map: Grow) -> None:
+    """The request (or its answer) lost too: the receiver asks again, 2, 4, 8 ... s later,
+    the same request, until the answer arrives; then it is silent."""
+    pub = MapPublisher(Endpoint("alpha", KEY, epoch=10), CFG)
+    team = TeamMaps(Endpoint("bravo", KEY, epoch=20), request_interval=1.0)
+    grid = make_map(4)
+    team.receive(pub.publish(grid, 0.0, now=0.0)[0], 0.0)
+    grown = grow_map(grid, 1, 1, 3)
+    pub.publish(grown, 1.0, now=1.0)  # lost
+    first = team.receive(pub.digest(2.0, summary=True), 10.0)   # its request: lost
+    assert len(first) == 1
+    tries = [t for t in np.arange(10.0, 100.0, 0.5) if team.retry(float(t))]
+    assert tries[:4] == [12.0, 16.0, 24.0, 40.0]        # gaps 2, 4, 8, 16 (the cap)
+    assert len(tries) == team.receivers["alpha"].retries  # then it gives up
+    again = team.receive(pub.digest(101.0, summary=True), 101.0)
+    req = Endpoint("zulu", KEY).open(again[0])
+    assert isinstance(req.body, Request) and req.body.mode == RequestMode.SINCE
+    retried = team.retry(103.0)
+    assert len(retried) == 1
+    body = Endpoint("zulu", KEY).open(retried[0]).body
+    assert isinstance(body, Request)
+    assert (body.target, body.mode, body.have) == (req.body.target, req.body.mode, req.body.have)
+    team.receive(pub.handle(req, 103.1)[0], 103.2)   # answered
+    assert _exact(_map(team), grown)
+    assert team.retry(200.0) == []

@@ -353,6 +353,10 @@ def kill_placed(lab: NetLab, team: Team, victim: str, others: Sequence[str]) -> 
     it gone; returns its last status before the kill."""
     star(lab, team)
     team.wait("everyone placed before the kill", team.all_placed, 120)
+    # the state folder is written every write interval: kill once it holds every teammate
+    maps = team.root / victim / "state" / "maps"
+    team.wait("teammates' maps in the victim's state folder", lambda: (
+        all((maps / f"{r}.npz").is_file() for r in others), f"{maps} lacks a teammate"), 60)
     old = team.status(victim)
     assert old is not None
     team.kill9(victim)

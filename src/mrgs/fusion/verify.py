@@ -103,7 +103,7 @@ def walls(data: npt.NDArray[np.int8]) -> npt.NDArray[np.bool_]:
     _, labels, stats, _ = cv2.connectedComponentsWithStats(occ, connectivity=8)
     keep = stats[:, cv2.CC_STAT_AREA] >= MIN_SPECK
     keep[0] = False
-    out: npt.NDArray[np.bool_] = keep[labels]
+    out: npt.NDArray[np.bool_] = keep[np.asarray(labels, dtype=np.intp)]
     return out
 
 

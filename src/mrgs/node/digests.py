@@ -3,9 +3,14 @@
 A digest lets a teammate notice what it missed (a lost delta, a partition) and ask for
 exactly that. It helps
 
-* shortly after the map changed (``quiet`` seconds after the last publication, once
-  per burst of changes): a summary (version and hash, tens of bytes) lets a teammate
-  that lost the last delta ask for the changes since its version;
+* shortly after the map changed (``quiet`` seconds after the last publication of a
+  burst of changes): a summary (version and hash, tens of bytes) lets a teammate
+  that lost the last delta ask for the changes since its version. The summary is
+  repeated with a doubling gap (``quiet``, ``2 quiet``, ``4 quiet``, ... until the gap
+  reaches ``rare``), so that on a lossy link the loss of the last delta *and* of one
+  summary (or of the catch-up query it caused) costs seconds, not a ``rare`` period:
+  at loss ``p`` per message, ``k`` repeats leave the last version unknown with
+  probability about ``p^(k+1)``, for a few hundred bytes per burst;
 * when a teammate comes back from a partition (or restarts): a full digest (per-tile
   hashes), so a teammate holding an older version its owner no longer keeps asks for
   the differing tiles only (a new teammate asks for a keyframe itself);
@@ -47,11 +52,13 @@ class DigestSchedule:
         self.join_delay = join_delay
         self._last = -math.inf
         self._summary_at: float | None = None
+        self._gap = quiet
         self._full_at: float | None = None
 
     def changed(self, now: float) -> None:
         """The map was published at ``now``: a summary is due ``quiet`` s after the burst."""
         self._summary_at = now + self.quiet
+        self._gap = self.quiet
         self._last = now  # the map message itself tells teammates the new version
 
     def joined(self, now: float) -> None:
@@ -75,7 +82,9 @@ class DigestSchedule:
             self._last = now
             return DigestKind.FULL
         if self._summary_at is not None and now >= self._summary_at:
-            self._summary_at = None
+            self._gap *= 2
+            repeat = self.rare == 0 or self._gap < self.rare
+            self._summary_at = now + self._gap if repeat and self._gap > 0 else None
             self._last = now
             return DigestKind.SUMMARY
         if self.rare and now - self._last >= self.rare:

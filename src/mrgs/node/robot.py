@@ -124,6 +124,7 @@ class RobotNode:
         self.periodic: list[Periodic] = [
             Periodic("dam", 0.1, st.tick_dam),
             Periodic("digest", 0.1, st.tick_digest),
+            Periodic("repair", 0.5, st.tick_repair),
             Periodic("pose", 0.05, st.send_pose),
             Periodic("files", cfg.write_interval, lambda now: self._write_files()),
             Periodic("state", cfg.write_interval, lambda now: self._save_state()),

@@ -302,6 +302,13 @@ class MapStream:
         if out is not None:
             self.publish(out.grid, out.stamp, out.pose)
 
+    def tick_repair(self, now: float) -> None:
+        """Repair requests left unanswered, asked again (:meth:`MapReceiver.retry`)."""
+        with self.lock:
+            out = self.team.retry()
+        for data in out:
+            self._senders["ctrl"].send(f"{self.me}/req", data, CTRL_QOS)
+
     def tick_digest(self, now: float) -> None:
         """A digest when one can help (:mod:`mrgs.node.digests`)."""
         if self.publisher is None:

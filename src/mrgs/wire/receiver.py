@@ -36,9 +36,11 @@ from mrgs.wire.message import (
     map_hash,
 )
 
-__all__ = ["HeldMap", "MapReceiver", "Outcome"]
+__all__ = ["RETRY_MAX_GAP", "HeldMap", "MapReceiver", "Outcome"]
 
 _NO_HASH = bytes(HASH_BYTES)
+#: Longest gap between two tries of an unanswered repair request, seconds.
+RETRY_MAX_GAP = 16.0
 
 
 @dataclass
@@ -91,11 +93,20 @@ class MapReceiver:
     Args:
         robot_id: The remote robot.
         request_interval: Do not repeat a repair request within this many seconds.
+        retries: Times an unanswered repair request is asked again by :meth:`retry`
+            (the gap doubles from ``2 request_interval`` up to :data:`RETRY_MAX_GAP`).
     """
 
-    def __init__(self, robot_id: str, request_interval: float = 1.0) -> None:
+    def __init__(self, robot_id: str, request_interval: float = 1.0, retries: int = 6
+                 ) -> None:
         self.robot_id = robot_id
         self.request_interval = request_interval
+        self.retries = retries
+        #: The last request asked and not yet answered (mode, digest version, tiles).
+        self._unanswered: tuple[RequestMode, int, np.ndarray | None] | None = None
+        self._retry_at = float("inf")
+        self._retry_gap = 0.0
+        self._retried = 0
         self.epoch: int | None = None
         self.map_epoch: int | None = None
         self.version = 0
@@ -168,8 +179,12 @@ class MapReceiver:
         self.version, self.synced, self.stamp = msg.version, True, msg.stamp
         self.map_epoch = msg.epoch
         self._set_pose(pose, msg.stamp)
-        self._last_request = -float("inf")
+        self._answered()
         return Outcome(True)
+
+    def _answered(self) -> None:
+        self._last_request = -float("inf")
+        self._unanswered, self._retry_at = None, float("inf")
 
     def _keyframe(self, msg: Message, kf: Keyframe) -> Outcome:
         if self.synced and msg.version <= self.version:
@@ -201,12 +216,13 @@ class MapReceiver:
 
     def _digest(self, msg: Message, dg: Digest, now: float) -> Outcome:
         if self.synced and msg.version == self.version and dg.map_hash == self.hash:
+            self._answered()
             return Outcome(True)
         if not self.synced and self.info is not None and dg.map_hash == self.hash \
                 and dg.info == self.info:
             # A restarted teammate still has the map held: adopt it in the new epoch.
             self.version, self.synced, self.map_epoch = msg.version, True, msg.epoch
-            self._last_request = -float("inf")
+            self._answered()
             return Outcome(True)
         if self.synced and msg.version < self.version:
             return Outcome(False, "stale")
@@ -221,11 +237,35 @@ class MapReceiver:
         differ = lattice_tiles(dg.info, mine != dg.hashes)
         return Outcome(True, None, self._ask(now, RequestMode.TILES, msg.version, differ))
 
+    def retry(self, now: float) -> list[Request]:
+        """The unanswered repair request again, when its (doubling) gap has passed.
+
+        On a lossy link the request or its answer can be lost as well as the message
+        whose loss caused it; without a retry the gap would wait for the owner's next
+        digest. A request is answered by the map it asked for (or a digest saying we
+        hold the owner's map); after :attr:`retries` tries it is dropped (the owner may
+        be gone; its next digest asks anew).
+        """
+        if self._unanswered is None or now < self._retry_at:
+            return []
+        if self._retried >= self.retries:
+            self._unanswered, self._retry_at = None, float("inf")
+            return []
+        self._retried += 1
+        self._retry_gap = min(2 * self._retry_gap, RETRY_MAX_GAP)
+        mode, digest_version, tiles = self._unanswered
+        self._last_request = -float("inf")
+        return self._ask(now, mode, digest_version, tiles, retry=True)
+
     def _ask(self, now: float, mode: RequestMode, digest_version: int = 0,
-             tiles: np.ndarray | None = None) -> list[Request]:
+             tiles: np.ndarray | None = None, retry: bool = False) -> list[Request]:
         if now - self._last_request < self.request_interval or self.epoch is None:
             return []
         self._last_request = now
+        if not retry:
+            self._retried, self._retry_gap = 0, 2 * self.request_interval
+        self._unanswered = (mode, digest_version, tiles)
+        self._retry_at = now + self._retry_gap
         have = self.version if self.cells is not None else 0
         if have and not self.synced:
             mode = RequestMode.SINCE  # a new epoch: ask from the map held, by hash

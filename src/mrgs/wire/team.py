@@ -197,6 +197,12 @@ class TeamMaps:
             self.rejected.count(out.reason or "rejected")
         return [self.endpoint.seal(0, t, r) for r in out.requests]
 
+    def retry(self, now: float | None = None) -> list[bytes]:
+        """Unanswered repair requests due again (:meth:`MapReceiver.retry`), sealed."""
+        t = time.monotonic() if now is None else now
+        return [self.endpoint.seal(0, t, r)
+                for rx in self.receivers.values() for r in rx.retry(t)]
+
     def restore(self, held: HeldMap) -> None:
         """Hold a teammate's map verified in an earlier run (see :meth:`MapReceiver.restore`)."""
         if held.robot_id == self.endpoint.robot_id:
