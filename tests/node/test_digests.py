@@ -25,14 +25,14 @@ def test_summaries_after_a_burst_back_off_then_come_rarely() -> None:
     s = DigestSchedule(quiet=2.0, rare=60.0)
     sent = _sent(s, 250.0, {1.0: "change", 2.0: "change", 3.0: "change"})
     assert sent[0] == (5.0, DigestKind.SUMMARY)
-    # gaps 2, 4, 8, 16, 32 after the burst, then one every rare period
-    assert [t for t, _ in sent] == [5.0, 9.0, 17.0, 33.0, 65.0, 125.0, 185.0, 245.0]
+    # gaps 8 and 32 after the first summary (the next, 128, is past rare), then rarely
+    assert [t for t, _ in sent] == [5.0, 13.0, 45.0, 105.0, 165.0, 225.0]
 
 
 def test_a_change_restarts_the_back_off() -> None:
     s = DigestSchedule(quiet=2.0, rare=60.0)
-    sent = _sent(s, 30.0, {1.0: "change", 10.0: "change"})
-    assert [t for t, _ in sent] == [3.0, 7.0, 12.0, 16.0, 24.0]
+    sent = _sent(s, 60.0, {1.0: "change", 6.0: "change"})
+    assert [t for t, _ in sent] == [3.0, 8.0, 16.0, 48.0]
 
 
 def test_a_join_brings_a_full_digest() -> None:

@@ -6,11 +6,12 @@ exactly that. It helps
 * shortly after the map changed (``quiet`` seconds after the last publication of a
   burst of changes): a summary (version and hash, tens of bytes) lets a teammate
   that lost the last delta ask for the changes since its version. The summary is
-  repeated with a doubling gap (``quiet``, ``2 quiet``, ``4 quiet``, ... until the gap
-  reaches ``rare``), so that on a lossy link the loss of the last delta *and* of one
-  summary (or of the catch-up query it caused) costs seconds, not a ``rare`` period:
-  at loss ``p`` per message, ``k`` repeats leave the last version unknown with
-  probability about ``p^(k+1)``, for a few hundred bytes per burst;
+  repeated with a growing gap (``4 quiet``, ``16 quiet``, ... while the gap is under
+  ``rare``), so that on a lossy link the loss of the last delta *and* of the summary
+  costs seconds, not a ``rare`` period (the teammate's repair request is retried by
+  the teammate itself, :meth:`mrgs.wire.receiver.MapReceiver.retry`): at loss ``p``
+  per message, ``k`` repeats leave the last version unknown with probability about
+  ``p^(k+1)``, for tens of bytes per repeat;
 * when a teammate comes back from a partition (or restarts): a full digest (per-tile
   hashes), so a teammate holding an older version its owner no longer keeps asks for
   the differing tiles only (a new teammate asks for a keyframe itself);
@@ -82,7 +83,7 @@ class DigestSchedule:
             self._last = now
             return DigestKind.FULL
         if self._summary_at is not None and now >= self._summary_at:
-            self._gap *= 2
+            self._gap *= 4
             repeat = self.rare == 0 or self._gap < self.rare
             self._summary_at = now + self._gap if repeat and self._gap > 0 else None
             self._last = now
