@@ -8,12 +8,15 @@ The node is composed per mode (seed §4.1.1, Fig. 4.3):
 
 Parts, each in its own module: :class:`~mrgs.node.ingress.Ingress` (the loop's
 bounded, trust-separated inputs), :class:`~mrgs.node.stream.MapStream` (the data
-interface: dam, publisher, teammates' maps, with :class:`~mrgs.node.sender.Sender` lanes
-publishing off the loop and :class:`~mrgs.node.pull.Puller` catch-up queries),
+interface: :class:`~mrgs.node.own_map.OwnMap` going out through the
+:class:`~mrgs.node.outbox.Outbox`, teammates' maps coming in, with
+:class:`~mrgs.node.pull.Puller` catch-up queries),
 :class:`~mrgs.node.book.StatusBook` (what the status reports),
-:class:`~mrgs.node.outputs.MapWriter` (files), :class:`~mrgs.node.store.StateStore`
-(what a restart reads back) and :class:`~mrgs.node.fusion_worker.FusionWorker` (the
-merge tree on its own thread). :class:`RobotNode` wires them.
+:class:`~mrgs.node.report.StatusReporter` (the status, ``status.json`` and the sealed
+status), :class:`~mrgs.node.outputs.NodeFiles` (maps and the state a restart reads back),
+:class:`~mrgs.node.fusion_worker.FusionWorker` (the merge tree on its own thread) and
+:class:`~mrgs.node.fused.FusionOutlet` (where its results go). :class:`RobotNode`
+wires them and runs the node loop.
 
 Threads: a replay thread paces the source into the ingress; transport callbacks check
 signatures (cheap) and queue only verified messages; the node loop
@@ -36,28 +39,27 @@ import logging
 import threading
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from mrgs.complete.tree import MergeTree
 from mrgs.dam import MapDam
 from mrgs.errors import MrgsError
 from mrgs.geometry import Pose2
-from mrgs.node.book import StatusBook, untree_version
+from mrgs.node.book import StatusBook
 from mrgs.node.config import MODES, NodeConfig
+from mrgs.node.fused import FusionListener, FusionOutlet
 from mrgs.node.fusion_worker import FusionResult, FusionWorker
 from mrgs.node.ingress import Event, Ingress
-from mrgs.node.outputs import MapWriter
-from mrgs.node.poses import StampedPose, TeamPoses
+from mrgs.node.outputs import NodeFiles
+from mrgs.node.poses import StampedPose
+from mrgs.node.report import StatusReporter
 from mrgs.node.sources import SourceItem, SourcePose, replay
 from mrgs.node.status_service import StatusService, status_key
-from mrgs.node.store import StateStore
 from mrgs.node.stream import MapStream
 from mrgs.node.traffic import MeteredTransport, TrafficMeter
-from mrgs.node.trails import render_footprints
-from mrgs.status import CompleteStatus, RobotStatus, pose_dict
+from mrgs.status import RobotStatus
 from mrgs.transport import Handle, Sample, Transport
 from mrgs.wire import Endpoint, MapPublisher, TeamMaps, new_epoch
-from mrgs.wire.message import StatusBody
 
 __all__ = ["MODES", "NodeConfig", "Periodic", "RobotNode"]
 
@@ -97,45 +99,47 @@ class RobotNode:
             raise MrgsError(f"unknown mode {cfg.mode!r}: {', '.join(MODES)}")
         self.cfg = cfg
         self.meter = TrafficMeter()
-        self.transport: Transport = MeteredTransport(transport, self.meter)
+        self.transport = MeteredTransport(transport, self.meter)
         self.source = source if cfg.mode != "central" else None
         self.endpoint = Endpoint(cfg.robot_id, cfg.key, new_epoch(cfg.state_dir, clock))
         self.ingress = Ingress(per_sender=cfg.per_sender, local_max=cfg.local_queue)
         self.book = StatusBook(cfg.robot_id)
-        self.store = None if cfg.state_dir is None else StateStore(cfg.state_dir)
-        self.writer = None if cfg.out is None else MapWriter(cfg.out, cfg.write_interval)
+        self.files = NodeFiles(cfg.out, cfg.write_interval, cfg.state_dir, self.book)
+        self.store, self.writer = self.files.store, self.files.writer
         self.stop_event = threading.Event()
         self.stop_grace = 30.0   # seconds run() waits for the fusion in progress at the end
         self._source_done = self.source is None
         #: The error that ended a recorded source (a corrupt bag or log); the node then stops,
         #: keeping its state, and ``mrgs robot`` reports it and exits 1.
         self.source_error: MrgsError | None = None
-        self._started = time.time()
         self._handles: list[Handle] = []
-        self.worker = self._fusion_worker() if cfg.fuses else None
-        self._poses_written = -1
+        self.worker = fusion_worker(cfg, self._on_fusion) if cfg.fuses else None
         self.stream = MapStream(cfg, self.endpoint, self.transport, self.ingress, self.book,
                                 None if self.worker is None else self.worker.submit)
-        #: Called on the fusion thread with each new result and every placed robot's
-        #: pose in the complete map (for example to publish them to ROS 2).
-        self.listeners: list[Callable[[FusionResult, dict[str, Pose2]], None]] = []
-        st = self.stream
-        #: The node loop's periodic tasks, run after every input (or 50 ms idle).
-        self.periodic: list[Periodic] = [
-            Periodic("dam", 0.1, st.tick_dam),
-            Periodic("digest", 0.1, st.tick_digest),
-            Periodic("repair", 0.5, st.tick_repair),
-            Periodic("pose", 0.05, st.send_pose),
-            Periodic("files", cfg.write_interval, lambda now: self._write_files()),
-            Periodic("state", cfg.write_interval, lambda now: self._save_state()),
-            Periodic("status", cfg.status_interval, lambda now: self._report()),
-            # status.json carries the teammates' poses at the pose rate
-            Periodic("poses", 1.0 / max(cfg.poses.rate, 0.2), self._report_poses),
-        ]
+        self.outlet = FusionOutlet(cfg.robot_id, self.stream, self.book, self.writer)
+        self.reporter = StatusReporter(cfg, self.endpoint, self.transport, self.stream,
+                                       self.book, self.ingress, self.worker,
+                                       lambda: self._source_done)
+        self.periodic = self._periodic()
         if self.store is not None and cfg.resume:
-            resumed = st.resume(self.store)
+            resumed = self.stream.resume(self.store)
             if resumed:
                 log.info("resumed %s from %s", resumed, self.store.folder)
+
+    def _periodic(self) -> list[Periodic]:
+        """The node loop's periodic tasks, run after every input (or 50 ms idle)."""
+        cfg, st, own, rep = self.cfg, self.stream, self.stream.own, self.reporter
+        return [
+            Periodic("dam", 0.1, own.tick_dam),
+            Periodic("digest", 0.1, own.tick_digest),
+            Periodic("repair", 0.5, st.tick_repair),
+            Periodic("pose", 0.05, own.send_pose),
+            Periodic("files", cfg.write_interval, lambda now: self.files.write_maps()),
+            Periodic("state", cfg.write_interval, lambda now: self.files.save_state(st)),
+            Periodic("status", cfg.status_interval, lambda now: rep.report()),
+            # status.json carries the teammates' poses at the pose rate
+            Periodic("poses", 1.0 / max(cfg.poses.rate, 0.2), rep.report_poses),
+        ]
 
     @property
     def publisher(self) -> MapPublisher | None:
@@ -162,20 +166,14 @@ class RobotNode:
         """Whether this robot builds a complete map."""
         return self.cfg.fuses
 
-    def _fusion_worker(self) -> FusionWorker:
-        from mrgs.fusion import FusionConfig, align
-        from mrgs.fusion.track import track
+    @property
+    def listeners(self) -> list[FusionListener]:
+        """Called on the fusion thread with each new result and every placed robot's
+        pose in the complete map (for example to publish them to ROS 2)."""
+        return self.outlet.listeners
 
-        cfg = self.cfg
-        ref = cfg.reference if cfg.reference else (
-            cfg.robot_id if cfg.mode == "distributed" else None)
-        lenient = FusionConfig(min_acceptance=cfg.keep_acceptance)
-        tree = MergeTree(
-            lambda a, b: align(a, b, method=cfg.method),
-            track_growth=cfg.track_growth, tracker=track,
-            keeper=lambda a, b, t: track(a, b, t, lenient),
-        )
-        return FusionWorker(tree, ref, self._on_fusion)
+    def _on_fusion(self, res: FusionResult) -> None:
+        self.outlet(res)   # the outlet is built after the worker that calls it
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -208,7 +206,8 @@ class RobotNode:
         self._handles += [
             t.declare_token(f"{p}/alive/{self.cfg.robot_id}"),
             t.subscribe_liveliness(f"{p}/alive/*", self._on_join, self._on_leave),
-            StatusService(t, status_key(p, self.cfg.robot_id), self._status_message).start(),
+            StatusService(t, status_key(p, self.cfg.robot_id),
+                          self.reporter.status_message).start(),
         ]
         if self.publisher is not None:
             self._handles.append(t.subscribe(f"{p}/*/req", self._on_sample))
@@ -225,14 +224,14 @@ class RobotNode:
         if replayer is not None:
             replayer.join(5)
         if not self._source_done:
-            self.stream.flush()   # a stop: what the dam holds back still goes out
+            self.stream.own.flush()   # a stop: what the dam holds back still goes out
         if self.worker is not None:
             idle = self.worker.wait_idle(self.stop_grace)
             self.worker.stop(self.stop_grace if idle else 0.0)   # a daemon thread
         self.stream.stop()
-        self._write_files(force=True)
-        self._save_state()
-        self._report(final=True)
+        self.files.write_maps(force=True)
+        self.files.save_state(self.stream)
+        self.reporter.report()
         for h in reversed(self._handles):
             try:
                 h.close()
@@ -271,11 +270,9 @@ class RobotNode:
     def _on_leave(self, key: str) -> None:
         self.ingress.control("leave", key)
 
-    # ------------------------------------------------------------------ handling
-
     def _handle(self, ev: Event) -> None:
         if ev.kind == "local" and ev.local is not None:
-            self.stream.local(ev.local)
+            self.stream.own.local(ev.local)
         elif ev.kind == "remote" and ev.remote is not None:
             self.stream.remote(ev.remote)
         elif ev.kind in ("join", "leave"):
@@ -284,153 +281,36 @@ class RobotNode:
             if ev.kind == "join":
                 self.stream.want(robot)
         elif ev.kind == "done":
-            self.stream.flush()
+            self.stream.own.flush()
             self._source_done = True
-
-    # ------------------------------------------------------------------ outputs
-
-    def _write_files(self, force: bool = False) -> None:
-        if self.writer is None:
-            return
-        try:
-            path = self.writer.write(force)
-        except (OSError, MrgsError) as exc:
-            log.warning("maps not written to %s: %s", self.cfg.out, exc)
-            return
-        if path is not None:
-            self.book.set_complete_path(path)
-
-    def _save_state(self) -> None:
-        if self.store is None:
-            return
-        try:
-            self.stream.save(self.store)
-        except OSError as exc:
-            log.warning("state not saved to %s: %s", self.store.folder, exc)
-
-    # ------------------------------------------------------------------ fusion
-
-    def _on_fusion(self, res: FusionResult) -> None:
-        """Fusion thread: record the new complete map and queue it for writing.
-
-        The map written and handed to listeners has the robots' footprints cleared
-        (:func:`~mrgs.node.trails.render_footprints`); the tree's maps stay as they are.
-        """
-        try:
-            res, fp = render_footprints(res, self.stream.trails)
-        except MrgsError as exc:   # never lose the map: write it unfiltered
-            log.warning("footprint filter skipped: %s", exc)
-            fp = None
-        c = res.complete
-        own_poses: dict[str, Pose2] = {}
-        poses: dict[str, dict[str, float]] = {}
-        for r, t in c.transforms.items():
-            with self.stream.lock:
-                other = self.team.get(r)
-            pose = self.stream.pose if r == self.cfg.robot_id else (
-                None if other is None else other.pose)
-            heard = self.stream.team_poses.get(r)
-            if r != self.cfg.robot_id and heard is not None:
-                pose = heard.pose
-            if pose is not None:
-                own_poses[r] = pose
-                poses[r] = pose_dict(t @ pose)
-        tags = {r: untree_version(v) for r, v in res.included.items()}
-        prev = self.book.complete
-        status = CompleteStatus(
-            reference=c.reference, placed=sorted(c.transforms), unplaced=list(c.unplaced),
-            transforms={r: pose_dict(t) for r, t in c.transforms.items()}, poses=poses,
-            width=c.grid.width, height=c.grid.height, resolution=c.grid.resolution,
-            origin=list(c.grid.origin), included={r: v for r, (_, v) in tags.items()},
-            included_epochs={r: e for r, (e, _) in tags.items()},
-            version=(prev.version + 1) if prev else 1, path=prev.path if prev else "",
-            footprint_radius=self.stream.trails.radius,
-            footprint_cleared={} if fp is None else fp.cleared,
-        )
-        self.book.fused(res, status)
-        if self.writer is not None:
-            self.writer.offer(res)
-        for listener in self.listeners:
-            try:
-                listener(res, own_poses)
-            except Exception:
-                log.exception("a fusion listener failed")
 
     # ------------------------------------------------------------------ status
 
     def status(self) -> RobotStatus:
         """A snapshot of everything this robot reports (reading it changes nothing)."""
-        snap = self.transport.stats.snapshot()
-        book = self.book
-        with self.stream.lock:
-            maps = self.team.maps()
-            version = None if self.publisher is None else self.publisher.version
-            rejected = self.team.rejected.as_dict()
-        held = {r: s.version for r, s in maps.items()}
-        if version is not None:
-            held[self.cfg.robot_id] = version
-        return RobotStatus(
-            robot=self.cfg.robot_id, team=self.cfg.team, mode=self.cfg.mode,
-            epoch=self.endpoint.epoch, time=time.time(), started=self._started,
-            source_done=self._source_done, map_version=version,
-            pose=None if self.stream.pose is None else pose_dict(self.stream.pose),
-            bytes_sent=snap.bytes_sent, bytes_received=book.received(snap),
-            messages_sent=snap.messages_sent, messages_received=snap.messages_received,
-            received_by_channel=book.received_by_channel(snap),
-            rejected=rejected, peers=book.peers(maps),
-            compression=replace(self.stream.compression),
-            fusion=book.fusion_log(),
-            fusions_total=0 if self.worker is None else self.worker.fusions_total,
-            complete=self._complete_poses(),
-            versions_held=held,
-            published=book.published_tags(), included_at=book.included_at(),
-            history=book.history(), dropped=self.ingress.dropped.as_dict(),
-            bytes_sent_by_channel=self.meter.by_channel(snap.bytes_sent),
-            overhead_bytes=self.meter.overhead,
-            pose_latency=self.stream.team_poses.latencies(),
-        )
+        return self.reporter.status()
 
     def team_poses_now(self) -> tuple[dict[str, Pose2], dict[str, StampedPose]]:
         """The complete map's transforms and each robot's latest pose in its own map."""
-        c = self.book.complete
-        transforms = {} if c is None else {r: Pose2(t["x"], t["y"], t["theta"])
-                                           for r, t in c.transforms.items()}
-        poses = self.stream.team_poses.all()
-        own = self.stream.pose_sender.latest
-        if own is not None:
-            poses[self.cfg.robot_id] = own
-        return transforms, poses
+        return self.reporter.team_poses_now()
 
-    def _complete_poses(self) -> CompleteStatus | None:
-        """The complete map's status with every placed robot's latest pose in it."""
-        c = self.book.complete
-        if c is None:
-            return None
-        transforms, poses = self.team_poses_now()
-        placed = TeamPoses.in_complete(transforms, poses)
-        return replace(c, poses={**c.poses, **{r: pose_dict(p.pose) for r, p in placed.items()}},
-                       pose_stamps={**c.pose_stamps, **{r: p.stamp for r, p in placed.items()}})
+    def _report(self) -> None:
+        """Take a status sample and write ``status.json`` now."""
+        self.reporter.report()
 
-    def _report_poses(self, now: float) -> None:
-        """Rewrite ``status.json`` when a teammate's pose moved since the last write."""
-        if self.stream.team_poses.version != self._poses_written:
-            self._report()
 
-    def _report(self, final: bool = False) -> None:
-        self._poses_written = self.stream.team_poses.version
-        self.book.sample(time.time(), self.transport.stats.snapshot())
-        st = self.status()
-        if self.cfg.out is not None:
-            try:
-                self.cfg.out.mkdir(parents=True, exist_ok=True)
-                st.write(self.cfg.out / "status.json")
-            except OSError as exc:
-                log.warning("status not written to %s: %s", self.cfg.out, exc)
+def fusion_worker(cfg: NodeConfig, on_result: Callable[[FusionResult], None]) -> FusionWorker:
+    """The merge tree of a fusing robot on its own thread (``cfg``: method, reference,
+    growth tracking, the acceptance a kept alignment needs)."""
+    from mrgs.fusion import FusionConfig, align
+    from mrgs.fusion.track import track
 
-    def _status_message(self) -> bytes:
-        """The signed status an observer's query gets (the full history stays on disk)."""
-        st = self.status()
-        lean = replace(st, history=[], published={}, included_at={}, pose_latency=[],
-                       fusion=st.fusion[-10:])
-        with self.stream.lock:
-            return self.endpoint.seal(st.map_version or 0, st.time, StatusBody(lean.to_wire()))
+    ref = cfg.reference if cfg.reference else (
+        cfg.robot_id if cfg.mode == "distributed" else None)
+    lenient = FusionConfig(min_acceptance=cfg.keep_acceptance)
+    tree = MergeTree(
+        lambda a, b: align(a, b, method=cfg.method),
+        track_growth=cfg.track_growth, tracker=track,
+        keeper=lambda a, b, t: track(a, b, t, lenient),
+    )
+    return FusionWorker(tree, ref, on_result)
