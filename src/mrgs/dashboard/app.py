@@ -116,26 +116,22 @@ class _Session:
             await asyncio.sleep(self.period / 2)
 
 
-def create_app(state: DashboardState, max_rate: float = 4.0) -> Starlette:
-    """The ASGI app serving ``state``.
+async def _index(request: Request) -> Response:
+    with resources.as_file(STATIC_DIR / "index.html") as path:
+        return FileResponse(path, media_type="text/html")
 
-    Args:
-        state: What to show.
-        max_rate: Most pushes per second per client.
 
-    Raises:
-        ConfigError: ``max_rate`` is not positive.
-    """
-    if not max_rate > 0:
-        raise ConfigError(f"max_rate must be positive, got {max_rate!r}")
-    feed = MapFeed(state)
-    stopping = asyncio.Event()
+class _Handlers:
+    """The app's HTTP and WebSocket handlers, sharing one state and one map feed."""
 
-    async def index(request: Request) -> Response:
-        with resources.as_file(STATIC_DIR / "index.html") as path:
-            return FileResponse(path, media_type="text/html")
+    def __init__(self, state: DashboardState, max_rate: float) -> None:
+        self.state = state
+        self.feed = MapFeed(state)
+        self.max_rate = max_rate
+        self.stopping = asyncio.Event()
 
-    async def api_state(request: Request) -> Response:
+    async def api_state(self, request: Request) -> Response:
+        """The state snapshot; with ``since``, once the revision moved past it (long poll)."""
         since = request.query_params.get("since")
         if since is not None:
             try:
@@ -143,23 +139,25 @@ def create_app(state: DashboardState, max_rate: float = 4.0) -> Starlette:
             except ValueError:
                 return JSONResponse({"error": "since and wait must be numbers"},
                                     status_code=400)
-            await asyncio.to_thread(state.wait_changed, rev, wait)
-        return JSONResponse(await asyncio.to_thread(state.snapshot))
+            await asyncio.to_thread(self.state.wait_changed, rev, wait)
+        return JSONResponse(await asyncio.to_thread(self.state.snapshot))
 
-    async def api_map(request: Request) -> Response:
+    async def api_map(self, request: Request) -> Response:
+        """One map view as a PNG."""
         kind = request.path_params["kind"]
         robot = request.path_params["robot"]
         if kind not in ("complete", "local"):
             return JSONResponse({"error": f"unknown view {kind!r}"}, status_code=404)
-        view = await asyncio.to_thread(state.map_view, (kind, robot))
+        view = await asyncio.to_thread(self.state.map_view, (kind, robot))
         if view is None or view.grid.width == 0 or view.grid.height == 0:
             return JSONResponse({"error": f"no {kind} map of {robot!r}"}, status_code=404)
         png = await asyncio.to_thread(lambda: encode_png(grid_image(view.grid)))
         return Response(png, media_type="image/png")
 
-    async def ws_endpoint(ws: WebSocket) -> None:
+    async def ws(self, ws: WebSocket) -> None:
+        """One client's session: its view changes in, state and tiles out."""
         await ws.accept()
-        session = _Session(ws, state, feed, max_rate, stopping)
+        session = _Session(ws, self.state, self.feed, self.max_rate, self.stopping)
         receiver = asyncio.create_task(session.receive())
         pusher = asyncio.create_task(session.push())
         try:
@@ -174,15 +172,29 @@ def create_app(state: DashboardState, max_rate: float = 4.0) -> Starlette:
             with contextlib.suppress(Exception):
                 await ws.close()
 
+
+def create_app(state: DashboardState, max_rate: float = 4.0) -> Starlette:
+    """The ASGI app serving ``state``.
+
+    Args:
+        state: What to show.
+        max_rate: Most pushes per second per client.
+
+    Raises:
+        ConfigError: ``max_rate`` is not positive.
+    """
+    if not max_rate > 0:
+        raise ConfigError(f"max_rate must be positive, got {max_rate!r}")
+    h = _Handlers(state, max_rate)
     with resources.as_file(STATIC_DIR) as static_path:
         static = StaticFiles(directory=static_path)
     app = Starlette(routes=[
-        Route("/", index),
-        Route("/api/state", api_state),
-        Route("/api/map/{kind}/{robot}.png", api_map),
-        WebSocketRoute("/ws", ws_endpoint),
+        Route("/", _index),
+        Route("/api/state", h.api_state),
+        Route("/api/map/{kind}/{robot}.png", h.api_map),
+        WebSocketRoute("/ws", h.ws),
         Mount("/static", static, name="static"),
     ])
-    app.state.stopping = stopping
+    app.state.stopping = h.stopping
     app.state.dashboard = state
     return app

@@ -341,58 +341,71 @@ def read_log(path: str | Path, max_range: float | None = None) -> CarmenLog:
             not match the number of fields, a non-finite pose or reading, an unknown message.
     """
     p = Path(path)
-    text = _open_text(p)
-    params: dict[str, str] = {}
-    flaser: dict[int, _Group] = {}
-    robotlaser: dict[tuple[int, int], _Group] = {}
-    odom = _Group(_columns(1, 7, _ODOM_FIELDS))
-    order: list[tuple[str, object, int]] = []  # (kind, group key, row in group)
-    lineno = 0
-    for lineno, line in enumerate(text.splitlines(), start=1):
+    lines = _Lines(p)
+    for lineno, line in enumerate(_open_text(p).splitlines(), start=1):
         fields = line.split()
-        if not fields or fields[0].startswith("#"):
-            continue
-        kind = fields[0]
+        if fields and not fields[0].startswith("#"):
+            lines.add(lineno, fields)
+        lines.count = lineno
+    scans = _assemble(p, lines.flaser, lines.robotlaser, lines.order, lines.params, max_range)
+    return CarmenLog(p, scans, _odometry(p, lines.odom), lines.params, lines.count)
+
+
+class _Lines:
+    """The log's messages as read line by line, grouped by kind and token count."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.params: dict[str, str] = {}
+        self.flaser: dict[int, _Group] = {}
+        self.robotlaser: dict[tuple[int, int], _Group] = {}
+        self.odom = _Group(_columns(1, 7, _ODOM_FIELDS))
+        self.order: list[tuple[str, object, int]] = []  # (kind, group key, row in group)
+        self.count = 0   # lines read
+
+    def add(self, lineno: int, fields: list[str]) -> None:
+        """One message line (``fields[0]`` is its kind)."""
+        p, kind = self.path, fields[0]
         if kind == "FLASER":
             n = _int_field(p, lineno, fields, 1, "beam count")
             _check_count(p, lineno, fields, n, n + _FLASER_EXTRA)
-            if n not in flaser:
-                flaser[n] = _Group(_columns(2, n + 8, len(fields)))
-            grp = flaser[n]
-            order.append(("F", n, len(grp.rows)))
-            grp.rows.append(_numeric(fields))
-            grp.linenos.append(lineno)
+            if n not in self.flaser:
+                self.flaser[n] = _Group(_columns(2, n + 8, len(fields)))
+            self._scan("F", n, self.flaser[n], lineno, fields)
         elif kind == "ROBOTLASER1":
             n = _int_field(p, lineno, fields, 8, "beam count")
             k = _int_field(p, lineno, fields, 9 + n, "remission count")
             _check_count(p, lineno, fields, n, n + k + _ROBOTLASER_EXTRA)
-            key = (n, k)
-            if key not in robotlaser:
-                robotlaser[key] = _Group(_columns(1, len(fields) - 3, len(fields)))
-            grp = robotlaser[key]
-            order.append(("R", key, len(grp.rows)))
-            grp.rows.append(_numeric(fields))
-            grp.linenos.append(lineno)
+            if (n, k) not in self.robotlaser:
+                self.robotlaser[n, k] = _Group(_columns(1, len(fields) - 3, len(fields)))
+            self._scan("R", (n, k), self.robotlaser[n, k], lineno, fields)
         elif kind == "ODOM":
             if len(fields) != _ODOM_FIELDS:
                 raise LogError(f"{p}:{lineno}: ODOM needs {_ODOM_FIELDS} fields, "
                                f"got {len(fields)}")
-            odom.rows.append(_numeric(fields))
-            odom.linenos.append(lineno)
+            self.odom.rows.append(_numeric(fields))
+            self.odom.linenos.append(lineno)
         elif kind == "PARAM":
             if len(fields) < 3:
                 raise LogError(f"{p}:{lineno}: PARAM needs a name and a value")
-            params[fields[1]] = fields[2]
+            self.params[fields[1]] = fields[2]
         elif kind not in _SKIPPED:
             raise LogError(f"{p}:{lineno}: unknown message type {kind!r}")
-    scans = _assemble(p, flaser, robotlaser, order, params, max_range)
-    if len(odom.rows):
-        o = odom.array(p, "ODOM")
-        _check_finite(p, odom.linenos, o[:, :3], "ODOM pose")
-        odometry = Odometry(o[:, 6].copy(), o[:, 0:3].copy(), o[:, 3:6].copy())
-    else:
-        odometry = Odometry(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
-    return CarmenLog(p, scans, odometry, params, lineno)
+
+    def _scan(self, kind: str, key: object, grp: _Group, lineno: int,
+              fields: list[str]) -> None:
+        self.order.append((kind, key, len(grp.rows)))
+        grp.rows.append(_numeric(fields))
+        grp.linenos.append(lineno)
+
+
+def _odometry(path: Path, odom: _Group) -> Odometry:
+    """The ``ODOM`` messages as arrays (checked finite)."""
+    if not len(odom.rows):
+        return Odometry(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)))
+    o = odom.array(path, "ODOM")
+    _check_finite(path, odom.linenos, o[:, :3], "ODOM pose")
+    return Odometry(o[:, 6].copy(), o[:, 0:3].copy(), o[:, 3:6].copy())
 
 
 def read_scans(path: str | Path, max_range: float | None = None) -> Scans:

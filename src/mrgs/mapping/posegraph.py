@@ -311,11 +311,23 @@ def optimize(poses: npt.ArrayLike, edges: Edges, max_iterations: int = 100,
         GeometryError: Malformed poses or edges, an edge index out of range, or a
             singular system (a pose not connected to the anchor).
     """
-    from scipy.sparse.linalg import splu
-
     t0 = time.perf_counter()
     x = _check_poses(poses, "poses").copy()
     n = len(x)
+    _check_options(n, edges, method, anchor, init)
+    lin = _linearise(x, edges)
+    initial = lin[3]
+    if init == "lago":
+        x = initial_guess(x, edges, anchor)
+        lin = _linearise(x, edges)
+    x, current, iterations, converged = _descend(x, lin, edges, anchor, method,
+                                                 max_iterations, tolerance)
+    return x, OptimizationReport(n, len(edges), iterations, initial, current, converged,
+                                 time.perf_counter() - t0)
+
+
+def _check_options(n: int, edges: Edges, method: str, anchor: int, init: str) -> None:
+    """Raise :class:`GeometryError` for an option or edge :func:`optimize` cannot take."""
     if method not in ("lm", "gn"):
         raise GeometryError(f"method must be 'lm' or 'gn', got {method!r}")
     if not 0 <= anchor < n:
@@ -325,16 +337,21 @@ def optimize(poses: npt.ArrayLike, edges: Edges, max_iterations: int = 100,
         raise GeometryError(f"an edge refers to a pose outside [0, {n})")
     if init not in ("lago", "none"):
         raise GeometryError(f"init must be 'lago' or 'none', got {init!r}")
+
+
+def _descend(x: FloatArray, lin: tuple[FloatArray, FloatArray, FloatArray, float],
+             edges: Edges, anchor: int, method: str, max_iterations: int, tolerance: float
+             ) -> tuple[FloatArray, float, int, bool]:
+    """Gauss–Newton or Levenberg–Marquardt steps from ``x`` (linearised as ``lin``).
+
+    Returns:
+        The poses, their chi², the linear solves performed and whether it converged.
+    """
+    n = len(x)
     keep = np.ones(3 * n, dtype=bool)
     keep[3 * anchor:3 * anchor + 3] = False
-    e, a, b, current = _linearise(x, edges)
-    initial = current
-    if init == "lago":
-        x = initial_guess(x, edges, anchor)
-        e, a, b, current = _linearise(x, edges)
-    lam = -1.0
-    nu = 2.0
-    converged = False
+    e, a, b, current = lin
+    lam, nu = -1.0, 2.0
     iterations = 0
     while iterations < max_iterations and current > 0:
         iterations += 1
@@ -343,12 +360,7 @@ def optimize(poses: npt.ArrayLike, edges: Edges, max_iterations: int = 100,
         if method == "lm" and lam < 0:
             lam = 1e-5 * float(hk.diagonal().max())
         damp = lam if method == "lm" else 0.0
-        system = (hk + damp * _identity(hk.shape[0])).tocsc()
-        try:
-            dx_k = splu(system, permc_spec="MMD_AT_PLUS_A").solve(-rhs[keep])
-        except RuntimeError as exc:
-            raise GeometryError(f"pose graph is singular ({exc}): is every pose connected "
-                                f"to the anchor pose {anchor}?") from None
+        dx_k = _solve(hk, damp, -rhs[keep], anchor)
         dx = np.zeros(3 * n)
         dx[keep] = dx_k
         trial = x + dx.reshape(n, 3)
@@ -362,17 +374,30 @@ def optimize(poses: npt.ArrayLike, edges: Edges, max_iterations: int = 100,
             x, e, a, b, current = trial, e_t, a_t, b_t, value
             lam, nu = lam * max(1.0 / 3.0, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3), 2.0
             if 0 <= gain < tolerance:
-                converged = True
-                break
+                return x, current, iterations, True
         else:
             lam, nu = lam * nu, nu * 2.0
             if lam > 1e12 * max(1.0, float(hk.diagonal().max())):
-                converged = True  # no step reduces F: at a minimum to machine precision
-                break
-    if current == 0:
-        converged = True
-    return x, OptimizationReport(n, len(edges), iterations, initial, current, converged,
-                                 time.perf_counter() - t0)
+                # no step reduces F: at a minimum to machine precision
+                return x, current, iterations, True
+    return x, current, iterations, current == 0
+
+
+def _solve(hk: Any, damp: float, rhs: FloatArray, anchor: int) -> FloatArray:
+    """``(H + damp I) dx = rhs`` by sparse LU.
+
+    Raises:
+        GeometryError: ``H`` is singular (a pose not connected to the anchor).
+    """
+    from scipy.sparse.linalg import splu
+
+    system = (hk + damp * _identity(hk.shape[0])).tocsc()
+    try:
+        dx: FloatArray = splu(system, permc_spec="MMD_AT_PLUS_A").solve(rhs)
+    except RuntimeError as exc:
+        raise GeometryError(f"pose graph is singular ({exc}): is every pose connected "
+                            f"to the anchor pose {anchor}?") from None
+    return dx
 
 
 def _spanning_angles(n: int, edges: Edges, anchor: int) -> FloatArray:

@@ -359,20 +359,8 @@ def open_ros2_source(
         TransportError: The session cannot be opened.
     """
     topic, opts = parse_ros2_spec(spec)
-    tf_topic = None
-    if tf is not None and tf.lower() != "none":
-        tf_topic, tf_opts = parse_ros2_spec(tf)
-        if tf_opts:
-            raise ConfigError(f"--tf {tf!r}: put options on the --source spec")
-    try:
-        domain = int(opts.get("domain", domain_id))
-    except ValueError:
-        raise ConfigError(f"ROS 2 spec {spec!r}: domain must be an integer") from None
-    for name, value, enum in (("distro", opts.get("distro", distro), Distro),
-                              ("style", opts.get("style", style), KeyStyle)):
-        if value not in {e.value for e in enum}:
-            raise ConfigError(f"ROS 2 spec {spec!r}: {name} {value!r} is not one of "
-                              f"{', '.join(e.value for e in enum)}")
+    tf_topic = _tf_topic(tf)
+    domain = _check_options(spec, opts, domain_id, style, distro)
     own = session is None
     if own:
         session = open_session(options)
@@ -387,3 +375,32 @@ def open_ros2_source(
         if own:
             session.close()
         raise
+
+
+def _tf_topic(tf: str | None) -> str | None:
+    """The transforms topic of a ``--tf`` spec (``None`` or ``"none"``: no poses)."""
+    if tf is None or tf.lower() == "none":
+        return None
+    topic, tf_opts = parse_ros2_spec(tf)
+    if tf_opts:
+        raise ConfigError(f"--tf {tf!r}: put options on the --source spec")
+    return topic
+
+
+def _check_options(spec: str, opts: dict[str, str], domain_id: int,
+                   style: KeyStyle | str, distro: Distro | str) -> int:
+    """Check the spec's distro and style (or the defaults); returns the domain id.
+
+    Raises:
+        ConfigError: A domain that is not an integer, an unknown distro or style.
+    """
+    try:
+        domain = int(opts.get("domain", domain_id))
+    except ValueError:
+        raise ConfigError(f"ROS 2 spec {spec!r}: domain must be an integer") from None
+    for name, value, enum in (("distro", opts.get("distro", distro), Distro),
+                              ("style", opts.get("style", style), KeyStyle)):
+        if value not in {e.value for e in enum}:
+            raise ConfigError(f"ROS 2 spec {spec!r}: {name} {value!r} is not one of "
+                              f"{', '.join(e.value for e in enum)}")
+    return domain
