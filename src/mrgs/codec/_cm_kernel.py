@@ -51,19 +51,14 @@ def _inl(fn: _F) -> _F:
 
 
 @_inl
-def _enc_bit(probs: Any, i: Any, bit: Any, low: Any, rng: Any, cache: Any, csize: Any,
-             out: Any, pos: Any) -> Any:
-    """Code one binary decision; shifting bytes out as in LZMA's ``ShiftLow``."""
-    p = np.int64(probs[i])
-    bound = (rng >> _PBITS) * p
-    if bit:
-        low += bound
-        rng -= bound
-        probs[i] = p - (p >> _SHIFT)
-    else:
-        rng = bound
-        probs[i] = p + ((_PONE - p) >> _SHIFT)
-    while rng < _TOP:
+def _shift_out(low: Any, rng: Any, cache: Any, csize: Any, out: Any, pos: Any, top: Any) -> Any:
+    """LZMA's ``ShiftLow`` until ``rng >= top``, ``rng`` growing a byte per shift.
+
+    The whole loop is the helper, not one shift: with a single ``ShiftLow`` factored
+    out (and inlined) numba compiles the encoder's hot loop twice as slow (measured:
+    CPU time x1.8-2.1 on the seed's grids); this form costs nothing.
+    """
+    while rng < top:
         rng <<= 8
         if low < 0xFF000000 or low >= (1 << 32):
             carry = low >> 32
@@ -80,6 +75,22 @@ def _enc_bit(probs: Any, i: Any, bit: Any, low: Any, rng: Any, cache: Any, csize
         csize += 1
         low = (low & 0x00FFFFFF) << 8
     return low, rng, cache, csize, pos
+
+
+@_inl
+def _enc_bit(probs: Any, i: Any, bit: Any, low: Any, rng: Any, cache: Any, csize: Any,
+             out: Any, pos: Any) -> Any:
+    """Code one binary decision; shifting bytes out as in LZMA's ``ShiftLow``."""
+    p = np.int64(probs[i])
+    bound = (rng >> _PBITS) * p
+    if bit:
+        low += bound
+        rng -= bound
+        probs[i] = p - (p >> _SHIFT)
+    else:
+        rng = bound
+        probs[i] = p + ((_PONE - p) >> _SHIFT)
+    return _shift_out(low, rng, cache, csize, out, pos, _TOP)
 
 
 @_inl
@@ -179,28 +190,9 @@ def _cell_ctx(g: Any, y: Any, x: Any) -> Any:
 
 @_jit
 def _flush(low: int, cache: int, csize: int, out: Any, pos: int) -> int:
-    """Shift the last 5 bytes out (LZMA's encoder flush).
-
-    The body repeats :func:`_enc_bit`'s ``ShiftLow`` on purpose: with it
-    factored into a tuple-returning helper, numba compiles the encoder's hot
-    loop twice as slow (measured: 2.5 → 4.5 ms on the Intel grid).
-    """
-    for _ in range(5):
-        if low < 0xFF000000 or low >= (1 << 32):
-            carry = low >> 32
-            temp = cache
-            while True:
-                if pos < out.shape[0]:
-                    out[pos] = (temp + carry) & 0xFF
-                pos += 1
-                temp = 0xFF
-                csize -= 1
-                if csize == 0:
-                    break
-            cache = (low >> 24) & 0xFF
-        csize += 1
-        low = (low & 0x00FFFFFF) << 8
-    return pos
+    """Shift the last 5 bytes out (LZMA's encoder flush)."""
+    # rng = 1 grows to 2**40 in exactly five byte shifts
+    return _shift_out(low, 1, cache, csize, out, pos, 1 << 40)[4]
 
 
 @_jit
@@ -232,16 +224,22 @@ def _block_flags(grid: Any, lut: Any, k: int, bs: int) -> Any:
 
 
 @_inl
+def _flag_ctx(flags: Any, by: Any, bx: Any, nbx: Any) -> Any:
+    """Block ``(by, bx)``'s candidate (its W flag) and context base (W, NW, N, NE flags)."""
+    w_ = flags[by, bx - 1] if bx > 0 else 0
+    nw = flags[by - 1, bx - 1] if by > 0 and bx > 0 else 0
+    n = flags[by - 1, bx] if by > 0 else 0
+    ne = flags[by - 1, bx + 1] if by > 0 and bx + 1 < nbx else 0
+    return w_, (w_ | (nw << 3) | (n << 6) | (ne << 9)) * _STRIDE
+
+
+@_inl
 def _enc_flags(fprobs: Any, flags: Any, by: int, k: int, low: Any, rng: Any, cache: Any,
                csize: Any, out: Any, pos: Any) -> Any:
     """Code the flags of block row ``by``."""
     nbx = flags.shape[1]
     for bx in range(nbx):
-        w_ = flags[by, bx - 1] if bx > 0 else 0
-        nw = flags[by - 1, bx - 1] if by > 0 and bx > 0 else 0
-        n = flags[by - 1, bx] if by > 0 else 0
-        ne = flags[by - 1, bx + 1] if by > 0 and bx + 1 < nbx else 0
-        base = (w_ | (nw << 3) | (n << 6) | (ne << 9)) * _STRIDE
+        w_, base = _flag_ctx(flags, by, bx, nbx)
         low, rng, cache, csize, pos = _enc_sym(fprobs, base, flags[by, bx], w_, k + 1, low, rng,
                                                cache, csize, out, pos)
     return low, rng, cache, csize, pos
@@ -313,11 +311,7 @@ def _dec_flags(fprobs: Any, flags: Any, by: int, k: int, code: Any, rng: Any, in
     """Inverse of :func:`_enc_flags`."""
     nbx = flags.shape[1]
     for bx in range(nbx):
-        w_ = flags[by, bx - 1] if bx > 0 else 0
-        nw = flags[by - 1, bx - 1] if by > 0 and bx > 0 else 0
-        n = flags[by - 1, bx] if by > 0 else 0
-        ne = flags[by - 1, bx + 1] if by > 0 and bx + 1 < nbx else 0
-        base = (w_ | (nw << 3) | (n << 6) | (ne << 9)) * _STRIDE
+        w_, base = _flag_ctx(flags, by, bx, nbx)
         flags[by, bx], code, rng, pos = _dec_sym(fprobs, base, w_, k + 1, code, rng, inp, pos)
     return code, rng, pos
 
