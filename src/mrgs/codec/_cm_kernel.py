@@ -192,7 +192,8 @@ def _cell_ctx(g: Any, y: Any, x: Any) -> Any:
 def _flush(low: int, cache: int, csize: int, out: Any, pos: int) -> int:
     """Shift the last 5 bytes out (LZMA's encoder flush)."""
     # rng = 1 grows to 2**40 in exactly five byte shifts
-    return _shift_out(low, 1, cache, csize, out, pos, 1 << 40)[4]
+    end: int = _shift_out(low, 1, cache, csize, out, pos, 1 << 40)[4]
+    return end
 
 
 @_jit
