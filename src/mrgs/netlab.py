@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import json
 import logging
 import os
 import re
@@ -299,12 +300,37 @@ class NetLab:
         """Run ``argv`` in ``host`` to completion and return its result (no check)."""
         return _in_ns(self.host(host).netns, argv, check=False)
 
-    def _devices(self, host: Host) -> list[str]:
-        return [f"eth{k}" for k in range(len(host.segments))]
+    def _devices(self, host: Host, segment: str | None = None) -> list[str]:
+        """The host's interfaces, or only the one on ``segment``."""
+        if segment is None:
+            return [f"eth{k}" for k in range(len(host.segments))]
+        if segment not in host.segments:
+            raise ConfigError(f"netlab host {host.name!r} is not on segment {segment!r} "
+                              f"(its segments: {host.segments})")
+        return [f"eth{host.segments.index(segment)}"]
+
+    def device(self, host: str, segment: str) -> str:
+        """The name of ``host``'s interface on ``segment`` (inside its namespace)."""
+        return self._devices(self.host(host), segment)[0]
+
+    def link_bytes(self, host: str, segment: str) -> dict[str, int]:
+        """``host``'s interface counters on ``segment``: ``tx_bytes``, ``rx_bytes``,
+        ``tx_packets``, ``rx_packets`` (every frame on the wire, headers included)."""
+        h = self.host(host)
+        dev = self.device(host, segment)
+        out = _ip("-n", h.netns, "-s", "-j", "link", "show", "dev", dev).stdout
+        stats = json.loads(out)[0]["stats64"]
+        return {"tx_bytes": int(stats["tx"]["bytes"]), "rx_bytes": int(stats["rx"]["bytes"]),
+                "tx_packets": int(stats["tx"]["packets"]),
+                "rx_packets": int(stats["rx"]["packets"])}
 
     def set_loss(self, host: str, percent: float,
-                 direction: Literal["egress", "ingress", "both"] = "egress") -> None:
+                 direction: Literal["egress", "ingress", "both"] = "egress",
+                 segment: str | None = None) -> None:
         """Drop ``percent`` % of the host's TCP and UDP packets at random (0 removes the rule).
+
+        ``segment`` limits the drops to the host's link on that segment (all its links
+        by default).
 
         Drops happen "on the wire" (nftables ``netdev`` ingress hooks: on the switch
         side of the host's links for egress, on the host's interfaces for ingress), so
@@ -325,7 +351,8 @@ class NetLab:
         threshold = round(percent)
         for ns, switch_side in sides[direction]:
             lines = [f"table netdev {table} {{"]
-            for k, dev in enumerate(self._devices(h)):
+            for dev in self._devices(h, segment):
+                k = int(dev[3:])
                 device = f"{h.name}-{k}" if switch_side else dev
                 lines += [
                     f"  chain loss{k} {{",
@@ -344,28 +371,31 @@ class NetLab:
                        for ns in (self._switch, h.netns))
 
     def set_rate(self, host: str, rate: str | None, *, burst: str = "32kbit",
-                 latency: str = "400ms") -> None:
-        """Shape both directions of the host's links to ``rate`` (``"1mbit"``); ``None`` clears."""
+                 latency: str = "400ms", segment: str | None = None) -> None:
+        """Shape both directions of the host's links (or only its link on ``segment``) to
+        ``rate`` (``"1mbit"``); ``None`` clears."""
         if rate is not None and not _RATE.fullmatch(rate):
             raise ConfigError(f"netlab rate {rate!r}: use tc syntax such as 1mbit or 500kbit")
         h = self.host(host)
-        for k, dev in enumerate(self._devices(h)):
+        for dev in self._devices(h, segment):
+            k = int(dev[3:])
             for ns, name in ((h.netns, dev), (self._switch, f"{h.name}-{k}")):
                 _in_ns(ns, ["tc", "qdisc", "del", "dev", name, "root"], check=False)
                 if rate is not None:
                     _in_ns(ns, ["tc", "qdisc", "add", "dev", name, "root", "tbf", "rate", rate,
                                 "burst", burst, "latency", latency])
 
-    def partition(self, host: str) -> None:
-        """Cut every link of ``host`` (its interfaces go down)."""
+    def partition(self, host: str, segment: str | None = None) -> None:
+        """Cut every link of ``host``, or only its link on ``segment`` (interfaces down)."""
         h = self.host(host)
-        for dev in self._devices(h):
+        for dev in self._devices(h, segment):
             _ip("-n", h.netns, "link", "set", dev, "down")
 
-    def heal(self, host: str) -> None:
-        """Bring ``host``'s links back up after :meth:`partition`."""
+    def heal(self, host: str, segment: str | None = None) -> None:
+        """Bring ``host``'s links (or its link on ``segment``) back up after
+        :meth:`partition`."""
         h = self.host(host)
-        for dev in self._devices(h):
+        for dev in self._devices(h, segment):
             _ip("-n", h.netns, "link", "set", dev, "up")
 
     def close(self) -> None:

@@ -19,6 +19,9 @@ injects one fault and waits (bounded) for the team to converge
 - ``clock-back``, ``flood``, ``soak`` (not in the default set): a restart with the clock
   set back, an unsigned flood under invented names, a looped 30-minute replay; see
   :mod:`mrgs.bench.faults_hardening`.
+- ``two-site`` (not in the default set): six robots at two sites linked by two
+  ``mrgs router`` processes over a 1 Mbit/s link with 10 % loss, which goes down and
+  comes back; see :mod:`mrgs.bench.faults_sites`.
 
 Figures per scenario: time to converge after the fault (or replay) ends; for the
 partition, every byte the healed robot received until convergence (status and pose
@@ -443,9 +446,18 @@ _RUNNERS: dict[str, Callable[[NetLab, Team, FaultResult], None]] = {
 
 def _runners() -> dict[str, Callable[[NetLab, Team, FaultResult], None]]:
     """Every scenario: these and :mod:`mrgs.bench.faults_hardening`'s."""
-    from mrgs.bench import faults_hardening
+    from mrgs.bench import faults_hardening, faults_sites
 
-    return {**_RUNNERS, **faults_hardening.RUNNERS}
+    return {**_RUNNERS, **faults_hardening.RUNNERS, **faults_sites.RUNNERS}
+
+
+def _lab(name: str) -> NetLab:
+    """The lab a scenario runs in: a chain, two sites, or a star of three hosts."""
+    from mrgs.bench.faults_sites import LABS
+
+    if name in LABS:
+        return LABS[name]()
+    return NetLab.chain(list(ROBOTS)) if name == "chain" else NetLab.star(list(ROBOTS))
 
 
 def run_scenario(name: str, root: Path, speed: float = 8.0, **options: Any) -> FaultResult:
@@ -463,7 +475,7 @@ def run_scenario(name: str, root: Path, speed: float = 8.0, **options: Any) -> F
         raise ConfigError(f"unknown fault scenario {name!r}: {', '.join(runners)}")
     res = FaultResult(name)
     t0 = time.monotonic()
-    lab = NetLab.chain(list(ROBOTS)) if name == "chain" else NetLab.star(list(ROBOTS))
+    lab = _lab(name)
     team = Team(lab, root / name, speed, options)
     try:
         with lab:
@@ -529,6 +541,12 @@ def _run(args: argparse.Namespace) -> int:
             ", ".join(f"{k} {v}" for k, v in sorted(r.rejected.items())) or "0",
             "yes" if r.alive else "NO", f"{r.duration_s:.0f} s")
     Console(width=200).print(table)
+    from mrgs.bench.faults_sites import RUNNERS as SITE_RUNNERS
+    from mrgs.bench.faults_sites import summary
+
+    for r in results:
+        if r.scenario in SITE_RUNNERS:
+            print(summary(r))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps([asdict(r) for r in results], indent=2, default=str))

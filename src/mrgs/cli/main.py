@@ -34,6 +34,7 @@ COMMANDS: tuple[str, ...] = (
     "dashboard_cmd",
     "merge_cmd",
     "robot_cmd",
+    "router_cmd",
     "mission_cmd",
 )
 
