@@ -191,3 +191,41 @@ def test_teardown_on_error_and_stale_cleanup(netns_ok: None) -> None:
         assert cleanup_stale() == []
     with pytest.raises(ConfigError, match="host name"):
         NetLab.star(["Bad_Name"])
+
+
+def test_one_link_of_a_two_link_host_is_shaped_dropped_counted_and_cut(netns_ok: None
+                                                                       ) -> None:
+    with NetLab() as lab:
+        for seg in ("lan", "wan"):
+            lab.add_segment(seg)
+        lab.add_host("r", ["lan", "wan"])
+        lab.add_host("a", ["lan"])
+        lab.add_host("b", ["wan"])
+        assert lab.device("r", "wan") == "eth1"
+        with pytest.raises(ConfigError):
+            lab.device("a", "wan")
+        lab.set_rate("r", "1mbit", segment="wan")
+        qdiscs = {d: lab.exec("r", ["tc", "qdisc", "show", "dev", d]).stdout
+                  for d in ("eth0", "eth1")}
+        assert "tbf" in qdiscs["eth1"] and "tbf" not in qdiscs["eth0"]
+        lab.set_loss("r", 10, "both", segment="wan")
+        rules = lab.loss_rules("r")
+        assert '"r-1"' in rules and '"eth1"' in rules
+        assert '"r-0"' not in rules and '"eth0"' not in rules
+        before = lab.link_bytes("r", "wan")
+        target = lab.host("r").addresses[1]
+        send = ("import socket; s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); "
+                f"[s.sendto(b'x' * 1000, ('{target}', 9)) for _ in range(20)]")
+        lab.exec("b", [sys.executable, "-c", send])
+        after = lab.link_bytes("r", "wan")
+        # 20 datagrams of 1000 B towards r; the 10 % loss drops a few
+        assert after["rx_packets"] - before["rx_packets"] >= 10
+        assert after["rx_bytes"] - before["rx_bytes"] >= 10 * 1000
+        assert lab.link_bytes("r", "lan")["rx_bytes"] < 10 * 1000
+        lab.partition("r", "wan")
+        links = lab.exec("r", ["ip", "-o", "link", "show"]).stdout
+        assert "eth1" in links and any("eth0" in ln and "state UP" in ln
+                                       for ln in links.splitlines())
+        assert not any("eth1" in ln and "state UP" in ln for ln in links.splitlines())
+        lab.heal("r", "wan")
+        assert "state UP" in lab.exec("r", ["ip", "-o", "link", "show", "eth1"]).stdout

@@ -31,6 +31,7 @@ import functools
 import json
 import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -54,6 +55,8 @@ WAN_LOSS = 10
 #: The real log split between the six robots, relative to the shared data folder.
 LOG = "intel/intel-corrected.log"
 EVERY = 10
+#: The link is cut once every robot holds this map version (or later) of every other.
+HELD_BEFORE_CUT = 2
 
 
 def two_site_lab() -> NetLab:
@@ -117,12 +120,41 @@ def _site_converged(team: Team, site: str) -> tuple[bool, str]:
     return convergence(sts, plans)
 
 
+def _sites_converge(team: Team, timeout: float) -> dict[str, float]:
+    """Wait for every site to converge on its own; the seconds each took (polled
+    together, so a slow site does not delay the other's figure)."""
+    t0 = time.monotonic()
+    done: dict[str, float] = {}
+
+    def cond() -> tuple[bool, str]:
+        why = ""
+        for site in SITES:
+            if site not in done:
+                ok, why = _site_converged(team, site)
+                if ok:
+                    done[site] = time.monotonic() - t0
+        return len(done) == len(SITES), why
+
+    team.wait("each site converges on its own (link down)", cond, timeout)
+    return done
+
+
+def _not_alive(team: Team) -> dict[str, list[str]]:
+    """For each robot, the teammates it does not see alive (liveliness)."""
+    out: dict[str, list[str]] = {}
+    for r, st in team.statuses().items():
+        gone = sorted(q for q, p in st.peers.items() if not p.alive)
+        if gone:
+            out[r] = gone
+    return out
+
+
 def _holds_everyone(team: Team) -> tuple[bool, str]:
     everyone = {p.robot_id for p in team.plans}
     for r, st in team.statuses().items():
-        missing = everyone - set(st.versions_held) - {r}
+        missing = {q for q in everyone - {r} if st.versions_held.get(q, -1) < HELD_BEFORE_CUT}
         if missing:
-            return False, f"{r} holds no map of {sorted(missing)} yet"
+            return False, f"{r} holds no map version {HELD_BEFORE_CUT} of {sorted(missing)} yet"
     if len(team.statuses()) < len(everyone):
         return False, "not every robot has reported"
     return True, ""
@@ -175,8 +207,9 @@ def _two_site(lab: NetLab, team: Team, res: FaultResult) -> None:
     ra = SITES["sitea"][0]
     lab.set_rate(ra, WAN_RATE, segment=WAN)
     lab.set_loss(ra, WAN_LOSS, "both", segment=WAN)
+    t0 = time.monotonic()
     _start(lab, team, log)
-    t_start = team.wait("every robot holds a map of all six", lambda: _holds_everyone(team),
+    t_start = team.wait("every robot holds a recent map of all six", lambda: _holds_everyone(team),
                         300)
     at_cut = _wan_bytes(lab)
     replaying = [p.robot_id for p in team.plans
@@ -184,12 +217,13 @@ def _two_site(lab: NetLab, team: Team, res: FaultResult) -> None:
     lab.partition(ra, WAN)
     lost_s = team.wait("each site sees the other leave", lambda: _other_site_gone(team), 60)
     team.wait("every robot finishes its replay (link down)", team.replay_done, 300)
-    site_s = {site: team.wait(f"{site} converges on its own", functools.partial(
-        _site_converged, team, site), 240) for site in SITES}
+    site_s = _sites_converge(team, 240)
     at_heal = _wan_bytes(lab)
     lab.heal(ra, WAN)
     heal_s = team.wait("all six converge after the heal", team.converged, 300)
     res.converge_s, res.converged = heal_s, True
+    res.extra["start_to_converged_s"] = round(time.monotonic() - t0, 1)
+    res.extra["not_alive_at_end"] = _not_alive(team)
     _figures(lab, team, res, at_cut=at_cut, at_heal=at_heal)
     res.extra.update(
         wan=f"{WAN_RATE} tbf, {WAN_LOSS} % loss each way", log=str(log), every=EVERY,
@@ -232,15 +266,17 @@ def summary(res: FaultResult) -> str:
     return (f"{res.scenario}: link {x['wan']}; all maps held after {x['all_held_s']} s; "
             f"cut: sites saw it in {x['sees_cut_s']} s and converged alone in "
             f"{x['site_converge_while_cut_s']}; after the heal all six converged in "
-            f"{x['heal_converge_s']} s\n"
+            f"{x['heal_converge_s']} s ({x['start_to_converged_s']} s from the start)\n"
             f"  inter-site wire bytes {x['wan_bytes']:,} (before cut "
             f"{x['wan_bytes_before_cut']:,}, while cut {x['wan_bytes_while_cut']:,}, after "
             f"heal {x['wan_bytes_after_heal']:,}); {x['map_updates']} map updates -> "
             f"{x['wan_bytes_per_update']} B per update; map stream of all robots "
             f"{x['map_stream_bytes']:,} B; cross-site bytes received by robots "
             f"{x['cross_site_received_bytes']:,}\n"
-            f"  router TCP payload to the other router {x['router_tcp_payload']}; "
-            f"direct site links {x['direct_site_links']}; load {x['loadavg']}")
+            f"  router-to-router TCP payload per the kernel (retransmissions and sends into "
+            f"the cut link included) {x['router_tcp_payload']}\n"
+            f"  direct site links {x['direct_site_links']}; not seen alive at the end "
+            f"{x['not_alive_at_end'] or 'none'}; load {x['loadavg']}")
 
 
 RUNNERS = {"two-site": _two_site}
