@@ -253,7 +253,10 @@ def _figures(lab: NetLab, team: Team, res: FaultResult, *, at_cut: int, at_heal:
         wan_bytes_after_heal=end - at_heal, map_updates=updates,
         wan_bytes_per_update=round(end / updates, 1) if updates else None,
         map_stream_bytes=map_sent, router_tcp_payload=router_payload,
-        cross_site_received_bytes=_cross_site_received(team),
+        cross_site_received_bytes=(received := _cross_site_received(team)),
+        # > 1: the robots got more from the other site than crossed the link (every frame,
+        # headers included): the remote router fanned each message out to its site
+        fanout=round(received / end, 2) if end else None,
         direct_site_links=_direct_site_links(lab))
     res.bytes_after_heal = end - at_heal
 
@@ -272,7 +275,7 @@ def summary(res: FaultResult) -> str:
             f"heal {x['wan_bytes_after_heal']:,}); {x['map_updates']} map updates -> "
             f"{x['wan_bytes_per_update']} B per update; map stream of all robots "
             f"{x['map_stream_bytes']:,} B; cross-site bytes received by robots "
-            f"{x['cross_site_received_bytes']:,}\n"
+            f"{x['cross_site_received_bytes']:,} ({x['fanout']} x the link's bytes)\n"
             f"  router-to-router TCP payload per the kernel (retransmissions and sends into "
             f"the cut link included) {x['router_tcp_payload']}\n"
             f"  direct site links {x['direct_site_links']}; not seen alive at the end "
