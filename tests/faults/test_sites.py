@@ -25,6 +25,9 @@ def test_two_sites_converge_through_routers_and_each_keeps_working_while_cut(
     assert x["wan_bytes_before_cut"] > 0 and x["wan_bytes_after_heal"] > 0
     assert x["wan_bytes_while_cut"] < 0.02 * x["wan_bytes"]
     assert x["wan_bytes_per_update"] is not None and x["map_updates"] >= 6
+    # the robots received more from the other site than crossed the link (headers and
+    # retransmissions included): each message crossed once and the router fanned it out
+    assert x["fanout"] > 1.0
     # the peers of a site talk directly; each router holds its three peers and the other
     for robots in (r for _, r in SITES.values()):
         for robot in robots:

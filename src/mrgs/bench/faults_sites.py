@@ -237,7 +237,8 @@ def _figures(lab: NetLab, team: Team, res: FaultResult, *, at_cut: int, at_heal:
     """The byte figures, after convergence."""
     end = _wan_bytes(lab)
     sts = team.statuses()
-    updates = sum(st.map_version or 0 for st in sts.values())
+    # versions count from 0: a robot at version v has published v + 1 maps
+    updates = sum(st.map_version + 1 for st in sts.values() if st.map_version is not None)
     map_sent = sum(st.compression.sent_bytes for st in sts.values())
     routers = {name: team.launcher.out(name) / "status.json" for name, _ in SITES.values()}
     router_payload = {}

@@ -49,7 +49,8 @@ def register(sub: Any) -> None:
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable)")
     p.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                   help="Zenoh endpoint to connect to (repeatable)")
+                   help="Zenoh endpoint to connect to: a teammate, or the site's router "
+                        "(mrgs router; repeatable)")
     p.add_argument("--no-multicast", action="store_true", help="disable multicast scouting")
     p.add_argument("--lease", type=number(float, 0, above=True), default=3.0,
                    help="seconds of silence before a teammate is declared lost (default: 3)")
