@@ -214,8 +214,11 @@ def test_one_link_of_a_two_link_host_is_shaped_dropped_counted_and_cut(netns_ok:
         assert '"r-0"' not in rules and '"eth0"' not in rules
         before = lab.link_bytes("r", "wan")
         target = lab.host("r").addresses[1]
-        send = ("import socket; s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); "
-                f"[s.sendto(b'x' * 1000, ('{target}', 9)) for _ in range(20)]")
+        # one datagram first (address resolution), then 20 spaced below the shaped rate
+        send = ("import socket, time; s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); "
+                f"s.sendto(b'x', ('{target}', 9)); time.sleep(0.5); "
+                f"[(s.sendto(b'x' * 1000, ('{target}', 9)), time.sleep(0.02)) "
+                "for _ in range(20)]")
         lab.exec("b", [sys.executable, "-c", send])
         after = lab.link_bytes("r", "wan")
         # 20 datagrams of 1000 B towards r; the 10 % loss drops a few
