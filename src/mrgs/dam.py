@@ -100,6 +100,13 @@ class MapDam:
         """The last published map."""
         return self._last
 
+    @property
+    def holding(self) -> bool:
+        """Whether a map with changes is held back (it goes out at a tick or the flush)."""
+        p = self._pending
+        return p is not None and (self._last is None or p.changed_cells != 0
+                                  or self.policy.publish_unchanged)
+
     def resume(self, grid: OccupancyGrid, pose: Pose2 | None) -> None:
         """Start from a map published by an earlier run (a restart): the next map is
         compared with it, and no interval holds it back (its stamps start anew)."""

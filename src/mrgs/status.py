@@ -140,6 +140,7 @@ class RobotStatus:
     started: float = 0.0
     source_done: bool = False
     map_version: int | None = None
+    map_held_back: bool = False              # the dam holds a newer map with changes
     pose: dict[str, float] | None = None     # own map -> base_link
     bytes_sent: int = 0
     bytes_received: int = 0

@@ -93,7 +93,11 @@ def test_robot_stops_cleanly_on_a_signal(tmp_path: Path, signum: int) -> None:
         assert proc.poll() is None, proc.communicate()[0].decode(errors="replace")
         tokens = _Tokens(endpoint, "mrgs/stop/alive/*")
         _wait(lambda: "mrgs/stop/alive/r1" in tokens.alive, 30, "no liveliness token")
+        # the dam holds a newer map back (a replay on a fast machine may not be there yet)
+        _wait(lambda: RobotStatus.read(out / "status.json").map_held_back, 120,
+              "the dam never held a map back")
         before = RobotStatus.read(out / "status.json")
+        assert before.map_held_back and not before.source_done
         signalled = time.time()
         proc.send_signal(signum)
         took = _exit_within(proc, STOP_BOUND)

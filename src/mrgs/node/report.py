@@ -75,6 +75,7 @@ class StatusReporter:
             robot=self.cfg.robot_id, team=self.cfg.team, mode=self.cfg.mode,
             epoch=self.endpoint.epoch, time=time.time(), started=self.started,
             source_done=self.source_done(), map_version=version,
+            map_held_back=stream.own.dam.holding,
             pose=None if stream.pose is None else pose_dict(stream.pose),
             bytes_sent=snap.bytes_sent, bytes_received=book.received(snap),
             messages_sent=snap.messages_sent, messages_received=snap.messages_received,
