@@ -165,6 +165,9 @@ class RobotStatus:
     # inputs dropped before handling, by queue (bounded: see mrgs.node.ingress)
     dropped: dict[str, int] = field(default_factory=dict)
     history: list[SamplePoint] = field(default_factory=list)
+    # global searches run here, trackings, and shared alignments received, accepted (their
+    # check by tracking verified), rejected, waited for (mrgs.node.alignments)
+    alignments: dict[str, int] = field(default_factory=dict)
     schema: int = SCHEMA_VERSION
 
     def to_dict(self) -> dict[str, Any]:

@@ -21,7 +21,8 @@ __all__ = ["add_dam_stream_options", "dam_policy", "robot_passthrough", "stream_
 
 
 def add_dam_stream_options(p: argparse.ArgumentParser) -> None:
-    """Add the ``--dam-*``, ``--stream-*`` and ``--footprint-radius`` options to ``p``."""
+    """Add the ``--dam-*``, ``--stream-*``, ``--footprint-radius`` and ``--share-deadline``
+    options to ``p``."""
     g = p.add_argument_group("map dam and map stream")
     g.add_argument("--dam-interval", type=number(float, 0), default=5.0, metavar="SECONDS",
                    help="map dam: minimum seconds between published maps (default: 5)")
@@ -54,6 +55,10 @@ def add_dam_stream_options(p: argparse.ArgumentParser) -> None:
                    metavar="METRES",
                    help="clear the robots' bodies from the complete map within this many "
                         f"metres of their trajectories (default: {DEFAULT_RADIUS}; 0 = off)")
+    c.add_argument("--share-deadline", type=number(float, 0), default=8.0, metavar="SECONDS",
+                   help="global searches are divided across the team and shared; a robot "
+                        "searches a teammate's pair itself after this many seconds without "
+                        "its result (default: 8; 0 = every robot searches every pair)")
 
 
 def dam_policy(args: argparse.Namespace) -> Any:

@@ -168,7 +168,7 @@ def run(args: argparse.Namespace) -> int:
         speed=0.0 if live else args.speed, reference=args.reference, method=args.method,
         dam=dam, stream=stream,
         poses=PosePolicy(rate=args.pose_rate, heartbeat=args.pose_heartbeat),
-        footprint_radius=args.footprint_radius,
+        footprint_radius=args.footprint_radius, share_deadline=args.share_deadline,
     )
     options = ZenohOptions(listen=tuple(args.listen), connect=tuple(args.connect),
                            multicast_scouting=not args.no_multicast,

@@ -5,6 +5,7 @@ transform kept after a rejection (see :mod:`mrgs.complete.tree` for the design).
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import cast
 
 from mrgs.complete.types import (
     Aligner,
@@ -52,6 +53,7 @@ class PairFuser:
         self._failed: dict[tuple[tuple[str, ...], tuple[str, ...]], tuple[int, int]] = {}
         #: Whether a result since the last :meth:`reset` depends on history.
         self.tracked = False
+        self._waited = False  # an alignment of this fuse() waits for a teammate's
 
     def reset(self, current: set[tuple[str, int]]) -> None:
         """A new build: forget global alignments of map versions no longer held."""
@@ -71,6 +73,7 @@ class PairFuser:
         """
         ids_a, ids_b = tuple(sorted(a.members)), tuple(sorted(b.members))
         sizes = (self._size(a), self._size(b))
+        self._waited = False
         failed = self._failed.get((ids_a, ids_b))
         if failed is not None and self.track_growth > 1.0 and all(
                 now <= self.track_growth * then
@@ -78,7 +81,7 @@ class PairFuser:
             self.tracked = True  # the result depends on history: refresh() when quiet
             return None  # failed before, and neither side has grown enough to retry
         t = self._fuse_fresh(a, b, ids_a, ids_b)
-        if t is None:
+        if t is None and not self._waited:  # a pair that waits for a teammate has not failed
             self._failed[(ids_a, ids_b)] = sizes
         else:
             self._failed.pop((ids_a, ids_b), None)
@@ -94,9 +97,18 @@ class PairFuser:
         deterministic, so reusing it keeps the result independent of arrival order)."""
         key = (sig_a, sig_b)
         res = self._memo.get(key)
-        if res is None:
+        if res is not None:
+            return res
+        keyed = getattr(self._align, "keyed", None)  # shared alignments (mrgs.node.alignments)
+        if keyed is None:
             self.stats.fusions_total += 1
             res = self._memo[key] = self._align(a, b)
+            return res
+        res = cast(AlignmentLike, keyed(sig_a, sig_b, a, b, self.track_growth <= 1.0))
+        self._waited = self._waited or bool(getattr(res, "pending", False))
+        if not getattr(res, "volatile", False):
+            self.stats.fusions_total += 1
+            self._memo[key] = res
         return res
 
     def _size(self, c: Component) -> int:
@@ -123,11 +135,13 @@ class PairFuser:
             self.stats.record(FusionDecision(
                 ids_a, ids_b, True, res.acceptance, res.overlap, "", "align"))
             return t
+        if self._waited:
+            return None
         self.stats.record(FusionDecision(
             ids_a, ids_b, False, res.acceptance, res.overlap, res.reason, "align"))
         if a.size > 1 or b.size > 1:
             t = self._fuse_members(a, b)
-            if t is not None:
+            if t is not None or self._waited:
                 return t
         kept = self._prior(a, b, fresh_only=False)
         if kept is None:
@@ -149,6 +163,8 @@ class PairFuser:
             la, lb = self.leaves[ra], self.leaves[rb]
             res = self._aligned(((ra, la.version, Pose2()),), ((rb, lb.version, Pose2()),),
                                 la.grid, lb.grid)
+            if getattr(res, "pending", False):
+                continue
             self.stats.record(FusionDecision(
                 (ra,), (rb,), res.accepted, res.acceptance, res.overlap,
                 res.reason, "align-members"))

@@ -217,6 +217,14 @@ class MergeTree:
         finally:
             self._pairs.track_growth = growth
 
+    def retry(self, pure: bool = False) -> int:
+        """Recompute every node (alignments memoised are reused): pairs that waited for a
+        teammate's shared alignment get another chance. ``pure``: as :meth:`refresh`."""
+        if pure:
+            return self.refresh()
+        self._cache = {}
+        return self._rebuild()
+
     def remove(self, robot: str) -> int:
         """Forget a robot's map (its last good transforms are kept for when it returns)."""
         self._leaves.pop(robot, None)

@@ -51,6 +51,9 @@ class NodeConfig:
     #: Teammates' bodies cleared from the complete map written and handed to listeners
     #: within this many metres of their trajectories (:mod:`mrgs.complete.footprint`; 0: off).
     footprint_radius: float = DEFAULT_RADIUS
+    #: Global searches divided across the team and shared (:mod:`mrgs.node.alignments`): a
+    #: teammate's pair is searched here after this many seconds without its result (0: off).
+    share_deadline: float = 8.0
 
     @property
     def maps_own(self) -> bool:

@@ -11,6 +11,8 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
+from typing import Protocol
 
 from mrgs.complete.tree import CompleteMap, FusionDecision, MergeTree
 from mrgs.grid import OccupancyGrid
@@ -32,6 +34,16 @@ class FusionResult:
     grids: dict[str, OccupancyGrid]   # every robot's map the tree holds
 
 
+class Rounds(Protocol):
+    """What the worker needs of shared alignments (:mod:`mrgs.node.alignments`)."""
+
+    on_change: Callable[[], None] | None
+
+    def begin_round(self) -> None: ...
+    def end_round(self) -> bool: ...
+    def next_deadline(self) -> float | None: ...
+
+
 class FusionWorker:
     """Runs :class:`MergeTree` updates on a background thread.
 
@@ -39,11 +51,14 @@ class FusionWorker:
         tree: The merge tree (used only from the worker thread once started).
         reference: The robot whose frame is the complete map's; ``None`` = lowest id.
         on_result: Called on the worker thread with every new :class:`FusionResult`.
+        refresh_after: Quiet seconds before a refresh with full alignments.
+        rounds: Shared alignments: a build whose pairs wait for teammates is built again
+            when one of their alignments arrives or a deadline passes.
     """
 
     def __init__(self, tree: MergeTree, reference: str | None,
-                 on_result: Callable[[FusionResult], None], refresh_after: float = 3.0
-                 ) -> None:
+                 on_result: Callable[[FusionResult], None], refresh_after: float = 3.0,
+                 rounds: Rounds | None = None) -> None:
         self._tree = tree
         self._reference = reference
         self._on_result = on_result
@@ -52,6 +67,12 @@ class FusionWorker:
         self._cond = threading.Condition()
         self._stop = False
         self._busy = False
+        self._rounds = rounds
+        self._waiting = False   # the last build left pairs waiting for teammates
+        self._pure = False      # the last build was a refresh
+        self._poked = False
+        if rounds is not None:
+            rounds.on_change = self.poke
         self._thread = threading.Thread(target=self._run, name="mrgs-fusion", daemon=True)
 
     def start(self) -> None:
@@ -62,6 +83,12 @@ class FusionWorker:
         """Queue a robot's new map (replacing any queued older one)."""
         with self._cond:
             self._pending[robot] = (grid, version)
+            self._cond.notify()
+
+    def poke(self) -> None:
+        """Something a waiting build needs arrived: build again soon (any thread)."""
+        with self._cond:
+            self._poked = True
             self._cond.notify()
 
     def remove(self, robot: str) -> None:
@@ -99,23 +126,40 @@ class FusionWorker:
         if self._thread.is_alive():
             self._thread.join(timeout)
 
+    def _idle_task(self) -> tuple[str | None, float | None]:
+        """What to do while no map is queued, and after how many seconds (lock held)."""
+        if self._waiting and self._rounds is not None:
+            if self._poked:
+                return "retry", 0.0
+            due = self._rounds.next_deadline()
+            return "retry", None if due is None else max(0.0, due - time.monotonic())
+        if self._tree.tracked and self._refresh_after > 0:
+            return "refresh", self._refresh_after
+        return None, None
+
     def _run(self) -> None:
         while True:
             with self._cond:
+                task: str | None = None
                 while not self._pending and not self._stop:
-                    refresh = self._tree.tracked and self._refresh_after > 0
-                    if not self._cond.wait(self._refresh_after if refresh else None) \
-                            and refresh and not self._pending:
+                    task, timeout = self._idle_task()
+                    if task is not None and timeout == 0.0:
                         break
+                    if not self._cond.wait(timeout) and task is not None:
+                        break  # quiet for long enough: run the task
+                    task = None
                 if self._stop:
                     return
                 batch, self._pending = self._pending, {}
+                self._poked = False
                 self._busy = True
             try:
                 if batch:
-                    self._apply(batch)
-                else:
-                    self._refresh()
+                    self._round(partial(self._apply, batch), pure=False)
+                elif task == "retry":
+                    self._round(self._retry, self._pure)
+                elif task == "refresh":
+                    self._round(self._refresh, pure=True)
             except Exception:
                 log.exception("fusion round failed; keeping the last complete map")
             finally:
@@ -123,10 +167,27 @@ class FusionWorker:
                     self._busy = False
                     self._cond.notify_all()
 
+    def _round(self, build: Callable[[], None], pure: bool) -> None:
+        """One build of the tree, telling the shared alignments where it begins and ends."""
+        self._pure = pure
+        if self._rounds is not None:
+            self._rounds.begin_round()
+        try:
+            build()
+        finally:
+            waiting = self._rounds is not None and self._rounds.end_round()
+            with self._cond:
+                self._waiting = waiting
+
     def _refresh(self) -> None:
         """The stream has been quiet: recompute with full alignments (order independent)."""
         before = self._tree.decision_count
         self._emit(self._tree.refresh(), before)
+
+    def _retry(self) -> None:
+        """A teammate's alignment came (or a deadline passed): build again, same mode."""
+        before = self._tree.decision_count
+        self._emit(self._tree.retry(self._pure), before)
 
     def _apply(self, batch: dict[str, tuple[OccupancyGrid, int] | None]) -> None:
         before = self._tree.decision_count

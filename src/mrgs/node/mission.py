@@ -423,6 +423,7 @@ class Mission:
                 "saving_vs_raw": _ratio(st.compression.raw_bytes, st.compression.sent_bytes),
                 "saving_vs_seed": _ratio(st.compression.seed_bytes, st.compression.sent_bytes),
                 "fusions": st.fusions_total,
+                "alignments": dict(st.alignments),
                 "fusions_accepted": acc,
                 "fusions_rejected": len(st.fusion) - acc,
                 "rejected_messages": dict(st.rejected),

@@ -38,10 +38,10 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 
-from mrgs.complete.tree import MergeTree
 from mrgs.dam import MapDam
 from mrgs.errors import MrgsError
 from mrgs.geometry import Pose2
+from mrgs.node.alignments import AlignmentExchange
 from mrgs.node.book import StatusBook, untree_version
 from mrgs.node.config import MODES, NodeConfig
 from mrgs.node.fusion_worker import FusionResult, FusionWorker
@@ -112,10 +112,14 @@ class RobotNode:
         self.source_error: MrgsError | None = None
         self._started = time.time()
         self._handles: list[Handle] = []
+        #: Global searches shared with the team (:mod:`mrgs.node.alignments`), if fusing.
+        self.alignments: AlignmentExchange | None = None
         self.worker = self._fusion_worker() if cfg.fuses else None
         self._poses_written = -1
         self.stream = MapStream(cfg, self.endpoint, self.transport, self.ingress, self.book,
                                 None if self.worker is None else self.worker.submit)
+        if self.alignments is not None:
+            self.stream.on_alignment = self.alignments.received
         #: Called on the fusion thread with each new result and every placed robot's
         #: pose in the complete map (for example to publish them to ROS 2).
         self.listeners: list[Callable[[FusionResult, dict[str, Pose2]], None]] = []
@@ -163,19 +167,16 @@ class RobotNode:
         return self.cfg.fuses
 
     def _fusion_worker(self) -> FusionWorker:
-        from mrgs.fusion import FusionConfig, align
-        from mrgs.fusion.track import track
+        from mrgs.node.sharing import merge_tree
 
         cfg = self.cfg
         ref = cfg.reference if cfg.reference else (
             cfg.robot_id if cfg.mode == "distributed" else None)
-        lenient = FusionConfig(min_acceptance=cfg.keep_acceptance)
-        tree = MergeTree(
-            lambda a, b: align(a, b, method=cfg.method),
-            track_growth=cfg.track_growth, tracker=track,
-            keeper=lambda a, b, t: track(a, b, t, lenient),
-        )
-        return FusionWorker(tree, ref, self._on_fusion)
+        # the stream is made after the worker (it takes the worker's submit)
+        tree, self.alignments = merge_tree(
+            cfg, lambda b: self.stream.send_alignment(b),  # noqa: PLW0108
+            lambda reason: self.team.rejected.count(reason))  # noqa: PLW0108
+        return FusionWorker(tree, ref, self._on_fusion, rounds=self.alignments)
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -214,7 +215,7 @@ class RobotNode:
             self._handles.append(t.subscribe(f"{p}/*/req", self._on_sample))
         if self.fuses:
             self._handles += [t.subscribe(f"{p}/*/{c}", self._on_sample)
-                              for c in ("map", "pose", "digest")]
+                              for c in ("map", "pose", "digest", "align")]
         if self.publisher is not None:
             self._handles.append(t.declare_queryable(f"{self.stream.me}/map/**",
                                                      self.stream.on_query))
@@ -283,6 +284,8 @@ class RobotNode:
             self.book.liveliness(robot, ev.kind == "join")
             if ev.kind == "join":
                 self.stream.want(robot)
+            elif self.alignments is not None:
+                self.alignments.left(robot)
         elif ev.kind == "done":
             self.stream.flush()
             self._source_done = True
@@ -388,6 +391,7 @@ class RobotNode:
             bytes_sent_by_channel=self.meter.by_channel(snap.bytes_sent),
             overhead_bytes=self.meter.overhead,
             pose_latency=self.stream.team_poses.latencies(),
+            alignments={} if self.alignments is None else dict(self.alignments.counts),
         )
 
     def team_poses_now(self) -> tuple[dict[str, Pose2], dict[str, StampedPose]]:

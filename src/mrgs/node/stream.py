@@ -44,6 +44,7 @@ from mrgs.wire.message import (
     Kind,
     Request,
     RequestMode,
+    SharedAlignment,
     StatusBody,
     Verified,
     peek_kind,
@@ -101,6 +102,8 @@ class MapStream:
         self.trails = Trails(cfg.footprint_radius)
         self.digests = DigestSchedule(cfg.digest_quiet, cfg.digest_rare)
         self._alive_seen: set[str] = set()
+        #: Gets each teammate's signed shared alignment (:mod:`mrgs.node.alignments`).
+        self.on_alignment: Callable[[str, SharedAlignment], None] | None = None
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -238,6 +241,10 @@ class MapStream:
             except DataError:
                 self.team.rejected.count("bad_status")
             return
+        if isinstance(msg.body, SharedAlignment):
+            if self.on_alignment is not None:
+                self.on_alignment(msg.robot_id, msg.body)
+            return
         with self.lock:
             out = self.team.apply(msg, time.monotonic())
             rx = self.team.receivers.get(msg.robot_id)
@@ -330,6 +337,15 @@ class MapStream:
         with self.lock:
             msg = self.publisher.pose_message(pose.pose, pose.stamp)
         self.send(f"{self.me}/pose", msg, POSE_QOS)
+
+    def send_alignment(self, body: SharedAlignment) -> None:
+        """Publish a global alignment this robot computed (fusion thread; ctrl lane)."""
+        lane = self._senders.get("ctrl")
+        if lane is None:
+            return
+        with self.lock:
+            data = self.endpoint.seal(0, time.time(), body)
+        lane.send(f"{self.me}/align", data, CTRL_QOS)
 
     def send(self, key: str, data: bytes, qos: QoS) -> None:
         """Publish a small DROP message from the loop (it never blocks)."""

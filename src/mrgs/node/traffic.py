@@ -10,6 +10,7 @@ header names:
 * ``status``: status documents (only when an observer asks for one);
 * ``digest``: digests;
 * ``repair``: repair requests and the replies (keyframes, deltas) answering them;
+* ``align``: shared alignments (:mod:`mrgs.node.alignments`);
 * ``other``: what the transport counted that the node did not (the rest of the total).
 
 ``overhead`` is the header and tag of each message (:func:`~mrgs.wire.message.frame_overhead`).
@@ -26,10 +27,11 @@ from mrgs.wire.message import Kind, frame_overhead, peek_kind
 
 __all__ = ["CHANNELS", "MeteredTransport", "TrafficMeter", "channel_of"]
 
-CHANNELS = ("map", "pose", "status", "digest", "repair", "other")
+CHANNELS = ("map", "pose", "status", "digest", "repair", "align", "other")
 
 _BY_KIND = {Kind.KEYFRAME: "map", Kind.DELTA: "map", Kind.POSE: "pose",
-            Kind.STATUS: "status", Kind.DIGEST: "digest", Kind.REQUEST: "repair"}
+            Kind.STATUS: "status", Kind.DIGEST: "digest", Kind.REQUEST: "repair",
+            Kind.ALIGNMENT: "align"}
 
 
 def channel_of(data: bytes) -> str:

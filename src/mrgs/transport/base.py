@@ -162,7 +162,7 @@ def collect_answers(handler: QueryHandler, query: Query, out: list[tuple[str, by
 
 #: Channels counted on their own; anything else is counted as ``"other"``, so a sender
 #: that invents keys cannot grow the counters.
-COUNTED_CHANNELS = ("map", "pose", "digest", "req", "status", "alive", "sync")
+COUNTED_CHANNELS = ("map", "pose", "digest", "req", "status", "alive", "sync", "align")
 
 
 def channel_of(key: str) -> str:

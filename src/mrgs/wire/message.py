@@ -36,6 +36,7 @@ ASCII``; a pose is three f32 (x, y, theta).
   1 everything since ``have``, 2 listed tiles), have uv, have_hash[8],
   digest_version uv, n uv, n x (i sv, j sv)`` (lattice tile indices)
 * status: opaque bytes (a signed JSON status document, say)
+* alignment: a global alignment the sender computed (:mod:`mrgs.wire.alignment`)
 
 Format 1 (magic ``MRGS``, 32-byte tag, f32 poses) is not decoded: its messages are
 ``bad_version`` rejections, as is any version other than :data:`FORMAT_VERSION`.
@@ -79,6 +80,8 @@ from mrgs.errors import CodecError, ConfigError, WireError
 from mrgs.geometry import Pose2
 from mrgs.grid import CellArray
 from mrgs.lattice import Placement
+from mrgs.wire.alignment import SharedAlignment, pack_alignment, read_alignment
+from mrgs.wire.compact import pack_compact_pose, read_compact_pose
 
 __all__ = [
     "FORMAT_VERSION",
@@ -94,6 +97,7 @@ __all__ = [
     "PoseUpdate",
     "Request",
     "RequestMode",
+    "SharedAlignment",
     "StatusBody",
     "Verified",
     "decode_message",
@@ -121,8 +125,6 @@ _HEAD = struct.Struct(">2sBBBB")
 _STAMP = struct.Struct(">d")
 _ORIGIN = struct.Struct(">dddd")
 _POSE = struct.Struct(">fff")
-_THETA = struct.Struct(">H")
-_THETA_STEPS = 1 << 16
 _U32 = U32
 _U64 = U64
 
@@ -142,6 +144,7 @@ class Kind(IntEnum):
     DIGEST = 4
     REQUEST = 5
     STATUS = 6
+    ALIGNMENT = 7
 
 
 class RequestMode(IntEnum):
@@ -271,11 +274,12 @@ class StatusBody:
     payload: bytes
 
 
-Body = Keyframe | Delta | PoseUpdate | Digest | Request | StatusBody
+Body = Keyframe | Delta | PoseUpdate | Digest | Request | StatusBody | SharedAlignment
 
 _KIND_OF: dict[type, Kind] = {
     Keyframe: Kind.KEYFRAME, Delta: Kind.DELTA, PoseUpdate: Kind.POSE,
     Digest: Kind.DIGEST, Request: Kind.REQUEST, StatusBody: Kind.STATUS,
+    SharedAlignment: Kind.ALIGNMENT,
 }
 
 
@@ -373,6 +377,8 @@ def _pack_body(body: Body) -> bytes:
         return pack_compact_pose(body.pose)
     if isinstance(body, StatusBody):
         return bytes(body.payload)
+    if isinstance(body, SharedAlignment):
+        return pack_alignment(body)
     if isinstance(body, Digest):
         nb = body.hash_bytes
         be = body.hashes.astype(">u8").view(np.uint8).reshape(-1, 8)[:, 8 - nb:]
@@ -383,18 +389,6 @@ def _pack_body(body: Body) -> bytes:
                      _uv(body.have, _U32), _hash(body.have_hash, "request hash"),
                      _uv(body.digest_version, _U32),
                      _uv(int(np.asarray(body.tiles).shape[0]), _U32), tiles))
-
-
-def pack_compact_pose(pose: Pose2) -> bytes:
-    """``x, y`` in millimetres (zigzag varints) and ``theta`` in 2π/65536 steps (u16).
-
-    Raises:
-        ValueError: A coordinate beyond ±2147 km or not finite.
-    """
-    turns = (pose.theta / (2.0 * math.pi)) % 1.0
-    step = round(turns * _THETA_STEPS) % _THETA_STEPS
-    return (_sv(round(pose.x * 1000.0)) + _sv(round(pose.y * 1000.0))
-            + _THETA.pack(step))
 
 
 def _tag(key: bytes, signed: bytes) -> bytes:
@@ -531,11 +525,8 @@ def _read_pose(r: _Reader) -> Pose2:
 
 
 def _read_compact_pose(r: _Reader) -> Pose2:
-    x, y = r.sv("pose x"), r.sv("pose y")
-    (step,) = r.unpack(_THETA, "pose theta")
-    assert isinstance(step, int)
-    theta = step * (2.0 * math.pi / _THETA_STEPS)
-    return Pose2(x / 1000.0, y / 1000.0, theta - 2.0 * math.pi if theta > math.pi else theta)
+    pose, r.pos = read_compact_pose(r.data, r.pos, r.end)
+    return pose
 
 
 def _codec(name: str) -> Codec:
@@ -733,6 +724,7 @@ def decode_verified(v: Verified, limits: Limits = DEFAULT_LIMITS) -> Message:
         Kind.DIGEST: lambda: _read_digest(r, limits),
         Kind.REQUEST: lambda: _read_request(r, limits),
         Kind.STATUS: lambda: StatusBody(r.rest()),
+        Kind.ALIGNMENT: lambda: read_alignment(v.data, v.body_at, v.body_end),
     }
     body = reader[kind]()
     if kind == Kind.POSE:

@@ -19,7 +19,7 @@ from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 from mrgs.status import RobotStatus
 from mrgs.wire.endpoint import Endpoint
-from mrgs.wire.message import Message, Request, StatusBody, Verified
+from mrgs.wire.message import Message, Request, SharedAlignment, StatusBody, Verified
 from mrgs.wire.publisher import MapPublisher
 from mrgs.wire.receiver import HeldMap, MapReceiver
 from mrgs.wire.replay import ReplayGuard
@@ -181,6 +181,9 @@ class TeamMaps:
         t = time.monotonic() if now is None else now
         if isinstance(msg.body, StatusBody):
             self.accepted["status"] += 1
+            return []
+        if isinstance(msg.body, SharedAlignment):   # the node's, not a map stream's
+            self.ignored["alignment"] += 1
             return []
         if isinstance(msg.body, Request):
             self.accepted[msg.kind.name.lower()] += 1

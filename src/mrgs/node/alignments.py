@@ -1,0 +1,303 @@
+"""Shared alignments: global searches divided across the team, checked by tracking.
+
+The merge tree asks :meth:`AlignmentExchange.keyed` for every global alignment it needs
+(the pair's grid signatures and grids, and whether the round must be *pure*: the quiet
+refresh, whose result may depend on the grids only). For a pair of grids:
+
+1. A teammate's shared alignment of exactly these grids (same XXH3 of both grids) is
+   checked by tracking (ICP from its transform, then verification) on the grids held
+   here; it is used only if that verifies and ICP stays near it, and then with its exact
+   transform, so every robot holding the same maps renders the same complete map. A
+   shared rejection of exactly these grids is adopted as such: it can only leave two
+   maps apart, never put one in a wrong place. A shared alignment that does not verify
+   is a counted rejection (``alignment_unverified``) and this robot searches itself.
+2. Otherwise, if this robot owns the pair (:mod:`mrgs.node.assign`), it runs the global
+   search, rounds the transform to the wire's compact pose (what teammates will read)
+   and publishes it, accepted or not.
+3. Otherwise, outside a pure round, a teammate's alignment of the same robots at other
+   map versions is tracked from (robot map frames are fixed), and a teammate's rejection
+   at versions no older than those held is adopted; neither is memoised.
+4. Otherwise the pair *waits*: the tree leaves it apart this round and the fusion worker
+   builds again when a shared alignment arrives. Pairs involving a robot that waits are
+   not searched in the same round (their result would be discarded). When the owner has
+   sent nothing for the pair within ``deadline`` seconds, or leaves, this robot searches.
+"""
+
+from __future__ import annotations
+
+import struct
+import threading
+import time
+from collections import Counter, OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TypeVar
+
+import numpy as np
+import xxhash
+
+from mrgs.complete.types import Aligner, AlignmentLike, Sig, Tracker
+from mrgs.geometry import Pose2
+from mrgs.grid import OccupancyGrid
+from mrgs.node.assign import Membership, pair_key
+from mrgs.node.book import untree_version
+from mrgs.wire.alignment import Member, SharedAlignment
+from mrgs.wire.compact import quantize
+
+__all__ = ["AlignmentExchange", "Outcome", "grids_hash"]
+
+_GEOMETRY = struct.Struct("<IIdddd")
+K = TypeVar("K")
+V = TypeVar("V")
+Pair = tuple[tuple[str, ...], tuple[str, ...]]
+#: A shared transform is used only if ICP from it moves it less than this (cells, rad).
+_NEAR_CELLS = 2.0
+_NEAR_RAD = 0.0175
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """An alignment as the merge tree sees it, with how it may be reused.
+
+    ``volatile``: depends on history (not memoised). ``pending``: not known yet; the
+    tree leaves the pair apart and does not count it as failed.
+    """
+
+    transform: Pose2
+    accepted: bool
+    acceptance: float
+    overlap: float
+    reason: str
+    margin: float = 1.0
+    volatile: bool = False
+    pending: bool = False
+
+
+def grids_hash(a: OccupancyGrid, b: OccupancyGrid) -> bytes:
+    """XXH3-64 of two grids' geometry and cells: what a global alignment is a function of."""
+    h = xxhash.xxh3_64()
+    for g in (a, b):
+        o = g.origin
+        h.update(_GEOMETRY.pack(g.width, g.height, g.resolution, o.x, o.y, o.theta))
+        h.update(np.ascontiguousarray(g.data, dtype=np.int8).data)
+    return h.digest()
+
+
+def _members(sig: Sig) -> tuple[Member, ...]:
+    return tuple(Member(r, *untree_version(v)) for r, v, _ in sig)
+
+
+def _lru_put(d: OrderedDict[K, V], key: K, value: V, limit: int) -> None:
+    d[key] = value
+    d.move_to_end(key)
+    while len(d) > limit:
+        d.popitem(last=False)
+
+
+class AlignmentExchange:
+    """This robot's side of the shared alignments (see the module docstring).
+
+    Args:
+        me: This robot's id.
+        align: The global search.
+        tracker: ICP plus verification from a known transform (the tree's tracker).
+        publish: Sends a shared alignment to the team (``None``: nothing is sent).
+        reject: Counts a rejected message by reason (the team's rejection table).
+        deadline: Seconds to wait for a pair's owner before searching here.
+        clock: Monotonic clock.
+        max_hints: Shared alignments remembered (oldest forgotten first).
+    """
+
+    def __init__(self, me: str, align: Aligner, tracker: Tracker,
+                 publish: Callable[[SharedAlignment], None] | None = None,
+                 reject: Callable[[str], None] | None = None, deadline: float = 8.0,
+                 clock: Callable[[], float] = time.monotonic, max_hints: int = 4096) -> None:
+        self.me = me
+        self.membership = Membership(me)
+        self.deadline = deadline
+        self.counts: Counter[str] = Counter()
+        #: Called (from the node loop) when a shared alignment arrives while pairs wait.
+        self.on_change: Callable[[], None] | None = None
+        self._align, self._tracker = align, tracker
+        self._publish, self._reject = publish, reject
+        self._clock, self._max = clock, max_hints
+        self._lock = threading.Lock()
+        self._exact: OrderedDict[bytes, tuple[str, SharedAlignment]] = OrderedDict()
+        self._priors: OrderedDict[tuple[str, str], Pose2] = OrderedDict()  # rb's frame -> ra's
+        self._negative: OrderedDict[Pair, SharedAlignment] = OrderedDict()
+        self._waiting: dict[bytes, float] = {}   # pair key -> since (monotonic)
+        self._seen: set[bytes] = set()            # pair keys waiting this round
+        self._blocked: set[str] = set()           # robots of pairs waiting this round
+
+    # ------------------------------------------------------------ the tree's side
+
+    def tracker(self, inner: Tracker | None = None) -> Tracker:
+        """``inner`` (default: the exchange's tracker), counting each tracking."""
+        track = self._tracker if inner is None else inner
+
+        def counted(a: OccupancyGrid, b: OccupancyGrid, prior: Pose2) -> AlignmentLike:
+            self.counts["tracked"] += 1
+            return track(a, b, prior)
+        return counted
+
+    def __call__(self, a: OccupancyGrid, b: OccupancyGrid) -> AlignmentLike:
+        """A plain global search (the tree's aligner interface), counted."""
+        self.counts["global"] += 1
+        return self._align(a, b)
+
+    def searcher(self) -> Aligner:
+        """The counted global search alone, without sharing (no :meth:`keyed`)."""
+        def search(a: OccupancyGrid, b: OccupancyGrid) -> AlignmentLike:
+            return self(a, b)
+        return search
+
+    def keyed(self, sig_a: Sig, sig_b: Sig, a: OccupancyGrid, b: OccupancyGrid,
+              pure: bool) -> Outcome:
+        """The alignment of grid ``b`` into grid ``a`` (signatures ``sig_a``, ``sig_b``)."""
+        ids_a, ids_b = tuple(r for r, _, _ in sig_a), tuple(r for r, _, _ in sig_b)
+        h = grids_hash(a, b)
+        with self._lock:
+            hint = self._exact.get(h)
+        if hint is not None and (hint[1].a, hint[1].b) == (_members(sig_a), _members(sig_b)):
+            out = self._use_exact(hint[0], hint[1], a, b)
+            return out if out is not None else self._search(sig_a, sig_b, a, b, h, "fallback")
+        if self._blocked & {*ids_a, *ids_b}:
+            return self._wait(None, ids_a, ids_b, "waits for a lower pair")
+        key = pair_key(ids_a, ids_b)
+        who = self.membership.owner(key)
+        if who == self.me:
+            return self._search(sig_a, sig_b, a, b, h, "")
+        if not pure:
+            out = self._from_teammates(sig_a, sig_b, a, b)
+            if out is not None:
+                return out
+        now = self._clock()
+        with self._lock:
+            since = self._waiting.setdefault(key, now)
+            late = now - since >= self.deadline
+            if late:
+                del self._waiting[key]
+        if late:
+            return self._search(sig_a, sig_b, a, b, h, "fallback")
+        return self._wait(key, ids_a, ids_b, f"waits for {who}'s search")
+
+    def begin_round(self) -> None:
+        """The tree starts a build: nothing waits yet in it."""
+        with self._lock:
+            self._seen.clear()
+        self._blocked.clear()
+
+    def end_round(self) -> bool:
+        """The build ended; True if a pair waits (forgets pairs the build did not need)."""
+        with self._lock:
+            for key in [k for k in self._waiting if k not in self._seen]:
+                del self._waiting[key]
+            return bool(self._seen)
+
+    def next_deadline(self) -> float | None:
+        """When the earliest waiting pair is searched here (monotonic), if any waits."""
+        with self._lock:
+            since = min(self._waiting.values(), default=None)
+        return None if since is None else since + self.deadline
+
+    # ------------------------------------------------------------ the team's side
+
+    def received(self, sender: str, body: SharedAlignment) -> None:
+        """A teammate's signed shared alignment (node loop)."""
+        self.membership.heard(sender)
+        self.counts["received"] += 1
+        ids_a, ids_b = body.pair
+        with self._lock:
+            _lru_put(self._exact, body.grids, (sender, body), self._max)
+            if body.accepted:
+                t = body.transform
+                _lru_put(self._priors, (ids_a[0], ids_b[0]), t, self._max)
+                _lru_put(self._priors, (ids_b[0], ids_a[0]), t.inverse(), self._max)
+            else:
+                _lru_put(self._negative, (ids_a, ids_b), body, self._max)
+            key = pair_key(ids_a, ids_b)
+            self._waiting.pop(key, None)
+            waits = key in self._seen
+        if waits and self.on_change is not None:
+            self.on_change()
+
+    def left(self, robot: str) -> None:
+        """A teammate's liveliness token went away: its pairs are reassigned."""
+        if self.membership.left(robot) and self._seen and self.on_change is not None:
+            self.on_change()
+
+    # ------------------------------------------------------------ internals
+
+    def _wait(self, key: bytes | None, ids_a: tuple[str, ...], ids_b: tuple[str, ...],
+              why: str) -> Outcome:
+        if key is not None:
+            with self._lock:
+                self._seen.add(key)
+            self.counts["waited"] += 1
+        self._blocked.update(ids_a, ids_b)
+        return Outcome(Pose2(), False, 0.0, 0.0, why, volatile=True, pending=True)
+
+    def _search(self, sig_a: Sig, sig_b: Sig, a: OccupancyGrid, b: OccupancyGrid, h: bytes,
+                why: str) -> Outcome:
+        res = self._align(a, b)
+        self.counts["global"] += 1
+        if why:
+            self.counts[why] += 1
+        t = quantize(res.transform)
+        margin = float(getattr(res, "margin", 1.0))
+        if self._publish is not None:
+            self._publish(SharedAlignment(h, _members(sig_a), _members(sig_b), t,
+                                          res.accepted, res.acceptance, res.overlap, margin))
+            self.counts["published"] += 1
+        return Outcome(t, res.accepted, res.acceptance, res.overlap, res.reason, margin)
+
+    def _use_exact(self, sender: str, body: SharedAlignment, a: OccupancyGrid,
+                   b: OccupancyGrid) -> Outcome | None:
+        """A teammate's result for these very grids, checked here; None if it fails."""
+        if not body.accepted:
+            self.counts["shared_rejection"] += 1
+            return Outcome(body.transform, False, body.acceptance, body.overlap,
+                           f"{sender}'s search rejected it", body.margin)
+        res = self._tracker(a, b, body.transform)
+        self.counts["tracked"] += 1
+        shift, turn = res.transform.distance(body.transform)
+        near = shift <= _NEAR_CELLS * max(a.resolution, b.resolution) and turn <= _NEAR_RAD
+        if res.accepted and near:
+            self.counts["shared_accepted"] += 1
+            return Outcome(body.transform, True, res.acceptance, res.overlap, "", body.margin)
+        with self._lock:
+            self._exact.pop(body.grids, None)
+        if self._reject is not None:
+            self._reject("alignment_unverified")
+        self.counts["shared_unverified"] += 1
+        return None
+
+    def _from_teammates(self, sig_a: Sig, sig_b: Sig, a: OccupancyGrid, b: OccupancyGrid
+                        ) -> Outcome | None:
+        """Outside a pure round: a teammate's result at other versions of the same robots."""
+        ids_a, ids_b = tuple(r for r, _, _ in sig_a), tuple(r for r, _, _ in sig_b)
+        with self._lock:
+            neg = self._negative.get((ids_a, ids_b))
+            priors = [(pa, pb, t) for (ra, pa) in ((r, p) for r, _, p in sig_a)
+                      for (rb, pb) in ((r, p) for r, _, p in sig_b)
+                      if (t := self._priors.get((ra, rb))) is not None]
+        if neg is not None and _no_older(neg, sig_a, sig_b):
+            self.counts["shared_rejection"] += 1
+            return Outcome(Pose2(), False, neg.acceptance, neg.overlap,
+                           "a teammate's search of these maps rejected it", volatile=True)
+        for pa, pb, rel in priors[:2]:
+            res = self._tracker(a, b, pa @ rel @ pb.inverse())
+            self.counts["tracked"] += 1
+            if res.accepted:
+                self.counts["shared_tracked"] += 1
+                return Outcome(res.transform, True, res.acceptance, res.overlap, "",
+                               volatile=True)
+        return None
+
+
+def _no_older(body: SharedAlignment, sig_a: Sig, sig_b: Sig) -> bool:
+    """Whether ``body`` saw every map of the signatures at this version or a newer one."""
+    held = {m.robot: (m.epoch, m.version) for m in (*_members(sig_a), *_members(sig_b))}
+    theirs = {m.robot: (m.epoch, m.version) for m in (*body.a, *body.b)}
+    return held.keys() == theirs.keys() and all(
+        theirs[r][0] == e and theirs[r][1] >= v for r, (e, v) in held.items())
