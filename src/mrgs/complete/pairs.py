@@ -106,7 +106,9 @@ class PairFuser:
             return res
         res = cast(AlignmentLike, keyed(sig_a, sig_b, a, b, self.track_growth <= 1.0))
         self._waited = self._waited or bool(getattr(res, "pending", False))
-        if not getattr(res, "volatile", False):
+        if getattr(res, "volatile", False):
+            self.tracked = True  # a teammate's result at other versions: refresh() when quiet
+        else:
             self.stats.fusions_total += 1
             self._memo[key] = res
         return res

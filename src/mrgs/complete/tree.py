@@ -217,13 +217,20 @@ class MergeTree:
         finally:
             self._pairs.track_growth = growth
 
-    def retry(self, pure: bool = False) -> int:
-        """Recompute every node (alignments memoised are reused): pairs that waited for a
-        teammate's shared alignment get another chance. ``pure``: as :meth:`refresh`."""
+    def retry(self, robots: Iterable[str], pure: bool = False) -> int:
+        """Recompute the nodes above ``robots`` (pairs of theirs waited for a teammate's
+        shared alignment); memoised alignments are reused. ``pure``: with full alignments
+        only, as :meth:`refresh` (whose other nodes are kept)."""
+        again = set(robots)
+        self._cache = {k: v for k, v in self._cache.items()
+                       if not again.intersection(r for r, _ in k)}
+        growth = self._pairs.track_growth
         if pure:
-            return self.refresh()
-        self._cache = {}
-        return self._rebuild()
+            self._pairs.track_growth = 1.0
+        try:
+            return self._rebuild()
+        finally:
+            self._pairs.track_growth = growth
 
     def remove(self, robot: str) -> int:
         """Forget a robot's map (its last good transforms are kept for when it returns)."""

@@ -128,6 +128,7 @@ class AlignmentExchange:
         self._waiting: dict[bytes, float] = {}   # pair key -> since (monotonic)
         self._seen: set[bytes] = set()            # pair keys waiting this round
         self._blocked: set[str] = set()           # robots of pairs waiting this round
+        self._last_blocked: frozenset[str] = frozenset()
 
     # ------------------------------------------------------------ the tree's side
 
@@ -185,10 +186,15 @@ class AlignmentExchange:
         """The tree starts a build: nothing waits yet in it."""
         with self._lock:
             self._seen.clear()
-        self._blocked.clear()
+        self._blocked = set()
+
+    def waiting_robots(self) -> frozenset[str]:
+        """The robots of the pairs that waited in the last build that ended."""
+        return self._last_blocked
 
     def end_round(self) -> bool:
         """The build ended; True if a pair waits (forgets pairs the build did not need)."""
+        self._last_blocked = frozenset(self._blocked)
         with self._lock:
             for key in [k for k in self._waiting if k not in self._seen]:
                 del self._waiting[key]

@@ -41,6 +41,7 @@ class Rounds(Protocol):
 
     def begin_round(self) -> None: ...
     def end_round(self) -> bool: ...
+    def waiting_robots(self) -> frozenset[str]: ...
     def next_deadline(self) -> float | None: ...
 
 
@@ -187,7 +188,8 @@ class FusionWorker:
     def _retry(self) -> None:
         """A teammate's alignment came (or a deadline passed): build again, same mode."""
         before = self._tree.decision_count
-        self._emit(self._tree.retry(self._pure), before)
+        robots = frozenset() if self._rounds is None else self._rounds.waiting_robots()
+        self._emit(self._tree.retry(robots, self._pure), before)
 
     def _apply(self, batch: dict[str, tuple[OccupancyGrid, int] | None]) -> None:
         before = self._tree.decision_count

@@ -1,0 +1,204 @@
+"""Shared alignments between merge trees (:mod:`mrgs.node.alignments`), with the real
+global search and tracking on crops of a real map (Intel, outer run)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mrgs.complete.tree import MergeTree
+from mrgs.fusion import align
+from mrgs.fusion.track import track
+from mrgs.geometry import Pose2
+from mrgs.grid import CellBounds, OccupancyGrid
+from mrgs.io.mapfile import load_image_map
+from mrgs.node.alignments import AlignmentExchange, grids_hash
+from mrgs.node.assign import pair_key
+from mrgs.wire.alignment import SharedAlignment
+
+RES = 0.05
+
+
+@pytest.fixture(scope="module")
+def crops() -> tuple[dict[str, OccupancyGrid], dict[str, Pose2]]:
+    """Two overlapping crops of the Intel map, each in its own frame, and the truth."""
+    from mrgs.datasets import shared_data_dir
+
+    root = shared_data_dir()
+    path = None if root is None else root / "mrgs_multirobot/final_maps_pgm/intel_outer.pgm"
+    if path is None or not Path(path).exists():
+        pytest.skip("shared real data not found: set MRGS_DATA or provide ../shared/data")
+    world = load_image_map(path, RES, Pose2(-11.2, -24.0, 0.0))
+    h, w = world.shape
+    maps, truth = {}, {}
+    for robot, (c0, frame) in {"r0": (0, Pose2(3.0, -2.0, 0.4)),
+                               "r1": (w // 3, Pose2(-5.0, 7.0, -1.1))}.items():
+        crop = world.window(CellBounds(0, h, c0, c0 + 2 * w // 3))
+        maps[robot] = OccupancyGrid(crop.data, RES, frame.inverse() @ crop.origin,
+                                    f"{robot}/map")
+        truth[robot] = frame
+    return maps, truth
+
+
+class Team:
+    """Exchanges wired to each other as the node wires them to the transport."""
+
+    def __init__(self, robots: list[str], clock: Callable[[], float] = lambda: 0.0) -> None:
+        self.sent: list[tuple[str, SharedAlignment]] = []
+        self.ex: dict[str, AlignmentExchange] = {}
+        self.trees: dict[str, MergeTree] = {}
+        self.rejected: dict[str, list[str]] = {r: [] for r in robots}
+        for r in robots:
+            ex = AlignmentExchange(r, align, track, publish=self._publisher(r),
+                                   reject=self._rejects(r), deadline=5.0, clock=clock)
+            self.ex[r] = ex
+            self.trees[r] = MergeTree(ex, track_growth=1.25, tracker=ex.tracker())
+        for r in robots:
+            for q in robots:
+                self.ex[r].membership.heard(q)
+        self.deliver = True
+
+    def _publisher(self, me: str) -> Callable[[SharedAlignment], None]:
+        def publish(body: SharedAlignment) -> None:
+            self.sent.append((me, body))
+            if self.deliver:
+                for r, ex in self.ex.items():
+                    if r != me:
+                        ex.received(me, body)
+        return publish
+
+    def _rejects(self, me: str) -> Callable[[str], None]:
+        return self.rejected[me].append
+
+    def build(self, robot: str, maps: dict[str, OccupancyGrid]) -> bool:
+        """One round of ``robot``'s tree over ``maps``; True if a pair waits."""
+        ex = self.ex[robot]
+        ex.begin_round()
+        for r, g in sorted(maps.items()):
+            self.trees[robot].update(r, g, 1)
+        return ex.end_round()
+
+
+def owner_and_other(team: Team) -> tuple[str, str]:
+    first = team.ex["r0"].membership.owner(pair_key(["r0"], ["r1"]))
+    return first, "r1" if first == "r0" else "r0"
+
+
+def assert_truth(tree: MergeTree, truth: dict[str, Pose2]) -> None:
+    c = tree.complete("r0")
+    want = truth["r0"].inverse() @ truth["r1"]
+    shift, turn = c.transforms["r1"].distance(want)
+    assert shift < 0.1 and turn < math.radians(1.0)
+
+
+def test_a_teammate_tracks_the_owners_search_and_gets_its_exact_transform(
+        crops: tuple[dict[str, OccupancyGrid], dict[str, Pose2]]) -> None:
+    maps, truth = crops
+    team = Team(["r0", "r1"])
+    own, other = owner_and_other(team)
+    assert not team.build(own, maps)
+    assert team.ex[own].counts["global"] == 1 and len(team.sent) == 1
+    assert not team.build(other, maps)
+    assert team.ex[other].counts["global"] == 0
+    assert team.ex[other].counts["shared_accepted"] == 1
+    assert team.ex[other].counts["tracked"] >= 1
+    a, b = (team.trees[r].complete("r0") for r in (own, other))
+    assert a.transforms == b.transforms          # the same transform, bit for bit
+    assert np.array_equal(a.grid.data, b.grid.data)
+    assert_truth(team.trees[other], truth)
+    # the quiet-time refresh gives the same result on both, without a new search
+    for r in (own, other):
+        team.ex[r].begin_round()
+        team.trees[r].refresh()
+        assert not team.ex[r].end_round()
+    assert team.ex[own].counts["global"] + team.ex[other].counts["global"] == 1
+    assert team.trees[own].complete("r0").transforms == team.trees[other].complete(
+        "r0").transforms
+
+
+def test_a_wrong_shared_alignment_is_rejected_and_searched_here(
+        crops: tuple[dict[str, OccupancyGrid], dict[str, Pose2]]) -> None:
+    maps, truth = crops
+    team = Team(["r0", "r1"])
+    own, other = owner_and_other(team)
+    assert not team.build(own, maps)
+    _, good = team.sent[0]
+    wrong = replace(good, transform=good.transform @ Pose2(2.0, -1.5, 0.6))
+    team.ex[other].received(own, wrong)   # signed by a teammate, but wrong
+    assert not team.build(other, maps)
+    assert team.rejected[other] == ["alignment_unverified"]
+    assert team.ex[other].counts["global"] == 1   # it searched itself
+    assert team.ex[other].counts["shared_accepted"] == 0
+    assert_truth(team.trees[other], truth)
+
+
+def test_a_pair_waits_for_its_silent_owner_then_is_searched_here(
+        crops: tuple[dict[str, OccupancyGrid], dict[str, Pose2]]) -> None:
+    maps, truth = crops
+    now = [100.0]
+    team = Team(["r0", "r1"], clock=lambda: now[0])
+    _, other = owner_and_other(team)
+    pokes: list[int] = []
+    team.ex[other].on_change = lambda: pokes.append(1)
+    assert team.build(other, maps)               # waits: the owner has not searched yet
+    assert team.trees[other].complete("r0").unplaced == ("r1",)
+    assert team.ex[other].counts["global"] == 0
+    assert team.ex[other].next_deadline() == 105.0
+    now[0] = 106.0                               # the owner stayed silent
+    team.ex[other].begin_round()
+    team.trees[other].retry(team.ex[other].waiting_robots())
+    assert not team.ex[other].end_round()
+    assert team.ex[other].counts["fallback"] == 1 and team.ex[other].counts["global"] == 1
+    assert_truth(team.trees[other], truth)
+    assert pokes == []
+
+
+def test_a_pair_waiting_is_built_again_when_the_owners_result_comes(
+        crops: tuple[dict[str, OccupancyGrid], dict[str, Pose2]]) -> None:
+    maps, truth = crops
+    team = Team(["r0", "r1"])
+    own, other = owner_and_other(team)
+    pokes: list[int] = []
+    team.ex[other].on_change = lambda: pokes.append(1)
+    assert team.build(other, maps)
+    assert not team.build(own, maps)             # the owner searches and publishes
+    assert pokes == [1]
+    team.ex[other].begin_round()
+    team.trees[other].retry(team.ex[other].waiting_robots())
+    assert not team.ex[other].end_round()
+    assert team.ex[other].counts["global"] == 0
+    assert team.ex[other].counts["shared_accepted"] == 1
+    assert_truth(team.trees[other], truth)
+
+
+def test_when_the_owner_leaves_its_pairs_are_searched_by_the_others(
+        crops: tuple[dict[str, OccupancyGrid], dict[str, Pose2]]) -> None:
+    maps, truth = crops
+    team = Team(["r0", "r1"])
+    own, other = owner_and_other(team)
+    assert team.build(other, maps)
+    team.ex[other].left(own)
+    team.ex[other].begin_round()
+    team.trees[other].retry(team.ex[other].waiting_robots())
+    assert not team.ex[other].end_round()
+    assert team.ex[other].counts["global"] == 1 and team.ex[other].counts["fallback"] == 0
+    assert_truth(team.trees[other], truth)
+
+
+def test_grids_hash_is_the_grids_identity(
+        crops: tuple[dict[str, OccupancyGrid], dict[str, Pose2]]) -> None:
+    maps, _ = crops
+    a, b = maps["r0"], maps["r1"]
+    assert grids_hash(a, b) == grids_hash(OccupancyGrid(a.data.copy(), a.resolution,
+                                                        a.origin), b)
+    assert grids_hash(a, b) != grids_hash(b, a)
+    moved = OccupancyGrid(a.data, a.resolution, a.origin @ Pose2(0.05, 0.0, 0.0))
+    assert grids_hash(a, b) != grids_hash(moved, b)
+    cells = a.data.copy()
+    cells[0, 0] = 100 if cells[0, 0] != 100 else 0
+    assert grids_hash(a, b) != grids_hash(OccupancyGrid(cells, a.resolution, a.origin), b)
