@@ -132,6 +132,13 @@ class AlignmentExchange:
 
     # ------------------------------------------------------------ the tree's side
 
+    def connect(self, publish: Callable[[SharedAlignment], None],
+                reject: Callable[[str], None]) -> None:
+        """Where shared alignments go (only when sharing: ``deadline`` > 0) and where
+        rejected ones are counted."""
+        self._publish = publish if self.deadline > 0 else None
+        self._reject = reject
+
     def tracker(self, inner: Tracker | None = None) -> Tracker:
         """``inner`` (default: the exchange's tracker), counting each tracking."""
         track = self._tracker if inner is None else inner

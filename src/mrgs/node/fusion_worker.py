@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
@@ -38,6 +39,7 @@ class Rounds(Protocol):
     """What the worker needs of shared alignments (:mod:`mrgs.node.alignments`)."""
 
     on_change: Callable[[], None] | None
+    counts: Counter[str]
 
     def begin_round(self) -> None: ...
     def end_round(self) -> bool: ...
@@ -97,6 +99,10 @@ class FusionWorker:
         with self._cond:
             self._pending[robot] = None
             self._cond.notify()
+
+    def alignment_counts(self) -> dict[str, int]:
+        """Global searches, trackings and shared alignments counted (``{}``: none kept)."""
+        return {} if self._rounds is None else dict(self._rounds.counts)
 
     @property
     def fusions_total(self) -> int:
