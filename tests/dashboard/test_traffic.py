@@ -16,7 +16,8 @@ def _status(robot: str, by: dict[str, int], seed: int = 0) -> RobotStatus:
 def test_rows_per_robot_and_team_against_the_seed() -> None:
     view = traffic_view([_status("r1", {"map": 800, "pose": 200}, seed=4000),
                          _status("r2", {"map": 600, "digest": 100, "repair": 300}, seed=4000)])
-    assert view["channels"] == ["map", "pose", "status", "digest", "repair", "other"]
+    assert view["channels"] == ["map", "pose", "status", "digest", "repair", "align",
+                                "other"]
     r1, r2 = view["robots"]
     assert r1["id"] == "r1" and r1["total"] == 1000 and r1["by_channel"]["status"] == 0
     assert r2["framing"] == 250

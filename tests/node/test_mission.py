@@ -34,11 +34,19 @@ def test_three_robot_mission_converges(tmp_path: Path) -> None:
         assert Path(robot["complete_map"]).exists()
         assert robot["map_bytes_sent"] < robot["map_bytes_seed_lz4"]
         by = robot["bytes_sent_by_channel"]
-        assert set(by) == {"map", "pose", "status", "digest", "repair", "other"}
+        assert set(by) == {"map", "pose", "status", "digest", "repair", "align", "other"}
         assert sum(by.values()) == robot["bytes_sent"] and by["status"] == 0
         assert by["map"] == robot["map_bytes_sent"] and by["pose"] > 0
         # idle: pose heartbeats and a rare digest only
         assert robot["idle_bytes_per_s"] is not None and robot["idle_bytes_per_s"] <= 50
+    # global searches divided across the team and shared: fewer than one per pair per robot
+    counts = [r["alignments"] for r in doc["robots"].values()]
+    assert all(c.get("published", 0) == c.get("global", 0) for c in counts)
+    assert sum(c.get("shared_accepted", 0) + c.get("shared_tracked", 0)
+               + c.get("shared_rejection", 0) for c in counts) > 0
+    assert sum(r["bytes_sent_by_channel"]["align"] for r in doc["robots"].values()) > 0
+    assert all(not r["rejected_messages"].get("alignment_unverified") for r in
+               doc["robots"].values())
     assert doc["latency_s"]["p95"] is not None
     assert doc["pose_latency_s"]["n"] > 0 and doc["pose_latency_s"]["p95"] is not None
     assert doc["traffic"]["bytes_sent"] == sum(r["bytes_sent"] for r in doc["robots"].values())

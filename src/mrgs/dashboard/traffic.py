@@ -1,7 +1,7 @@
 """The dashboard's traffic view: bytes each robot sent, per channel, and the team total.
 
 Channels are the node's (:data:`mrgs.node.traffic.CHANNELS`): ``map``, ``pose``,
-``status``, ``digest``, ``repair`` and ``other``; ``framing`` is the header and tag
+``status``, ``digest``, ``repair``, ``align`` and ``other``; ``framing`` is the header and tag
 share of those bytes. The team row puts the total next to what the seed's scheme
 (crop + LZ4) would have sent for the maps alone.
 """
