@@ -191,11 +191,14 @@ class MergeTree:
         self._leaves[robot] = Leaf(grid, int(version))
         return self._rebuild()
 
-    def update_many(self, maps: Mapping[str, OccupancyGrid]) -> int:
-        """Insert several maps, then recompute once."""
+    def update_many(self, maps: Mapping[str, OccupancyGrid],
+                    versions: Mapping[str, int] | None = None) -> int:
+        """Insert several maps (``versions``: as :meth:`update`'s), then recompute once:
+        the nodes above several of them are fused once, not once per map."""
         for robot, grid in maps.items():
             old = self._leaves.get(robot)
-            self._leaves[robot] = Leaf(grid, 0 if old is None else old.version + 1)
+            version = (versions or {}).get(robot, 0 if old is None else old.version + 1)
+            self._leaves[robot] = Leaf(grid, int(version))
         return self._rebuild()
 
     @property

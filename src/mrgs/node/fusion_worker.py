@@ -200,11 +200,12 @@ class FusionWorker:
     def _apply(self, batch: dict[str, tuple[OccupancyGrid, int] | None]) -> None:
         before = self._tree.decision_count
         fusions = 0
-        for robot, item in sorted(batch.items()):
-            if item is None:
-                fusions += self._tree.remove(robot)
-            else:
-                fusions += self._tree.update(robot, item[0], item[1])
+        for robot in sorted(r for r, item in batch.items() if item is None):
+            fusions += self._tree.remove(robot)
+        maps = {r: item for r, item in sorted(batch.items()) if item is not None}
+        if maps:   # one build for the whole batch: shared nodes are fused once
+            fusions += self._tree.update_many({r: g for r, (g, _) in maps.items()},
+                                              {r: v for r, (_, v) in maps.items()})
         self._emit(fusions, before)
 
     def _emit(self, fusions: int, before: int) -> None:
