@@ -191,11 +191,14 @@ class MergeTree:
         self._leaves[robot] = Leaf(grid, int(version))
         return self._rebuild()
 
-    def update_many(self, maps: Mapping[str, OccupancyGrid]) -> int:
-        """Insert several maps, then recompute once."""
+    def update_many(self, maps: Mapping[str, OccupancyGrid],
+                    versions: Mapping[str, int] | None = None) -> int:
+        """Insert several maps (``versions``: as :meth:`update`'s), then recompute once:
+        the nodes above several of them are fused once, not once per map."""
         for robot, grid in maps.items():
             old = self._leaves.get(robot)
-            self._leaves[robot] = Leaf(grid, 0 if old is None else old.version + 1)
+            version = (versions or {}).get(robot, 0 if old is None else old.version + 1)
+            self._leaves[robot] = Leaf(grid, int(version))
         return self._rebuild()
 
     @property
@@ -212,6 +215,21 @@ class MergeTree:
         """
         self._cache = {}
         growth, self._pairs.track_growth = self._pairs.track_growth, 1.0
+        try:
+            return self._rebuild()
+        finally:
+            self._pairs.track_growth = growth
+
+    def retry(self, robots: Iterable[str], pure: bool = False) -> int:
+        """Recompute the nodes above ``robots`` (pairs of theirs waited for a teammate's
+        shared alignment); memoised alignments are reused. ``pure``: with full alignments
+        only, as :meth:`refresh` (whose other nodes are kept)."""
+        again = set(robots)
+        self._cache = {k: v for k, v in self._cache.items()
+                       if not again.intersection(r for r, _ in k)}
+        growth = self._pairs.track_growth
+        if pure:
+            self._pairs.track_growth = 1.0
         try:
             return self._rebuild()
         finally:

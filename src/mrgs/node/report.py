@@ -91,6 +91,7 @@ class StatusReporter:
             bytes_sent_by_channel=self.transport.meter.by_channel(snap.bytes_sent),
             overhead_bytes=self.transport.meter.overhead,
             pose_latency=stream.team_poses.latencies(),
+            alignments={} if self.worker is None else self.worker.alignment_counts(),
         )
 
     def team_poses_now(self) -> tuple[dict[str, Pose2], dict[str, StampedPose]]:

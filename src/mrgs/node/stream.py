@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 
 from mrgs.dam import MapDam
 from mrgs.errors import DataError, WireError
@@ -32,7 +33,15 @@ from mrgs.node.trails import Trails
 from mrgs.transport import Query, Transport
 from mrgs.transport.base import channel_of
 from mrgs.wire import Endpoint, MapPublisher, TeamMaps
-from mrgs.wire.message import HASH_BYTES, Kind, Request, RequestMode, StatusBody, Verified
+from mrgs.wire.message import (
+    HASH_BYTES,
+    Kind,
+    Request,
+    RequestMode,
+    SharedAlignment,
+    StatusBody,
+    Verified,
+)
 from mrgs.wire.team import read_status
 
 __all__ = ["MapStream", "Submit"]
@@ -71,6 +80,8 @@ class MapStream:
         self._held: dict[str, tuple[int, int]] = {}   # robot -> (epoch, version) fused
         self._puller: Puller | None = None
         self._alive_seen: set[str] = set()
+        #: Gets each teammate's signed shared alignment (:mod:`mrgs.node.alignments`).
+        self.on_alignment: Callable[[str, SharedAlignment], None] | None = None
 
     @property
     def publisher(self) -> MapPublisher | None:
@@ -170,6 +181,10 @@ class MapStream:
             except DataError:
                 self.team.rejected.count("bad_status")
             return
+        if isinstance(msg.body, SharedAlignment):
+            if self.on_alignment is not None:
+                self.on_alignment(msg.robot_id, msg.body)
+            return
         with self.lock:
             out = self.team.apply(msg, time.monotonic())
             rx = self.team.receivers.get(msg.robot_id)
@@ -181,6 +196,12 @@ class MapStream:
         for data in out:
             self.outbox.route(data)
         self.maybe_fuse(msg.robot_id)
+
+    def send_alignment(self, body: SharedAlignment) -> None:
+        """Publish a global alignment this robot computed (fusion thread; ctrl lane)."""
+        with self.lock:
+            data = self.endpoint.seal(0, time.time(), body)
+        self.outbox.align(data)
 
     def maybe_fuse(self, robot: str) -> None:
         """Hand a teammate's map to the fusion thread when a new version is synced."""
