@@ -2,8 +2,9 @@
 
 Pipeline (``align``):
 
-1. The finer map is resampled to the coarser resolution when they differ; both
-   are cropped to their known cells.
+1. The finer map is resampled to the coarser resolution when they differ; the
+   thicker-walled map is peeled to the other's wall thickness
+   (:mod:`mrgs.fusion.thickness`); both are cropped to their known cells.
 2. Each selected method proposes hypotheses (:data:`METHODS`); ``"auto"`` pools
    all of them.
 3. The best few of each method are refined by ICP on occupied cells and scored at
@@ -24,10 +25,8 @@ import numpy as np
 from mrgs.errors import FusionError
 from mrgs.fusion.features import feature_hypotheses
 from mrgs.fusion.hough_method import hough_hypotheses
-from mrgs.fusion.pair import Pair
-from mrgs.fusion.prepare import MapView
+from mrgs.fusion.pair import Pair, views
 from mrgs.fusion.refine import icp, normals, point_to_line, sample_points
-from mrgs.fusion.resample import resample
 from mrgs.fusion.types import Alignment, FusionConfig, Hypothesis
 from mrgs.fusion.verify import PlacementStats, decide, placement_stats
 from mrgs.geometry import FloatArray, Pose2
@@ -193,8 +192,7 @@ def align(a: OccupancyGrid, b: OccupancyGrid, method: str = "auto",
     else:
         known = ", ".join(["auto", *METHODS])
         raise FusionError(f"unknown alignment method {method!r} (known: {known})")
-    res = max(a.resolution, b.resolution)
-    va, vb = MapView.of(resample(a, res)), MapView.of(resample(b, res))
+    va, vb = views(a, b)
     for view, name in ((va, "A"), (vb, "B")):
         if view.n_known == 0:
             return _rejected(method, f"map {name} has no known cells")

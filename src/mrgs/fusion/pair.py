@@ -10,10 +10,22 @@ import numpy as np
 
 from mrgs.fusion.frames import local_transform, pixel_to_local, world_transform
 from mrgs.fusion.prepare import MapView
+from mrgs.fusion.resample import resample
+from mrgs.fusion.thickness import match_thickness
 from mrgs.fusion.types import FusionConfig
 from mrgs.geometry import FloatArray, Pose2
+from mrgs.grid import OccupancyGrid
 
-__all__ = ["Pair"]
+__all__ = ["Pair", "views"]
+
+
+def views(a: OccupancyGrid, b: OccupancyGrid) -> tuple[MapView, MapView]:
+    """The views of one alignment problem: both maps at the coarser resolution, the
+    thicker-walled one peeled to the other's wall thickness
+    (:func:`mrgs.fusion.thickness.match_thickness`), cropped to their known cells."""
+    res = max(a.resolution, b.resolution)
+    ga, gb = match_thickness(resample(a, res), resample(b, res))
+    return MapView.of(ga), MapView.of(gb)
 
 
 @dataclass(eq=False)

@@ -14,10 +14,8 @@ from __future__ import annotations
 from dataclasses import replace
 
 from mrgs.fusion.align import _MIN_OCCUPIED, _refine_one, _rejected
-from mrgs.fusion.pair import Pair
-from mrgs.fusion.prepare import MapView
+from mrgs.fusion.pair import Pair, views
 from mrgs.fusion.refine import normals, sample_points
-from mrgs.fusion.resample import resample
 from mrgs.fusion.types import Alignment, FusionConfig
 from mrgs.fusion.verify import decide
 from mrgs.geometry import Pose2
@@ -38,8 +36,7 @@ def track(a: OccupancyGrid, b: OccupancyGrid, prior: Pose2,
     cfg = config if config is not None else FusionConfig()
     cfg = replace(cfg, min_acceptance=cfg.min_acceptance - cfg.track_hysteresis,
                   min_consistency=cfg.min_consistency - cfg.track_hysteresis)
-    res = max(a.resolution, b.resolution)
-    va, vb = MapView.of(resample(a, res)), MapView.of(resample(b, res))
+    va, vb = views(a, b)
     for view, name in ((va, "A"), (vb, "B")):
         if view.n_known == 0:
             return _rejected("track", f"map {name} has no known cells")
