@@ -12,14 +12,15 @@ wall (cells whose distance to free space is a local maximum) the distance is the
 number of cell layers between the free space and the wall's centre line (1 for walls
 one or two cells thick, 2 for three or four, ...; an outer wall with unknown space
 behind it counts its whole thickness, since it grows on its free side only). When
-one map's mean ridge depth exceeds the other's by ``k >= 1`` whole layers, the
-thicker map's walls are peeled by ``k`` layers from their surface: the peeled cells
-become free (what a thinner mapper would have drawn: they lie between the wall's
-core and the free space it faces), while the ridge itself is always kept, so no wall
-vanishes and a wall that is locally thinner than the mean keeps its centre line. The
-thicker map's specks (stray returns), grown into blobs by the same extra layers,
-would no longer be set aside as noise; blobs that fit in a speck grown by ``k``
-become uncertain cells. Maps of equal thickness are returned unchanged.
+one map's mean ridge depth exceeds the other's by ``k >= 1`` whole layers (less 0.05
+of estimation noise), the thicker map's walls are peeled by ``k`` layers from their
+surface: the peeled cells become free (what a thinner mapper would have drawn: they
+lie between the wall's core and the free space it faces), while the ridge itself is
+always kept, so no wall vanishes and a wall that is locally thinner than the mean
+keeps its centre line. The thicker map's specks (stray returns), grown into blobs by
+the same extra layers, would no longer be set aside as noise; blobs that fit in a
+speck grown by ``k`` become uncertain cells. Maps of equal thickness are returned
+unchanged.
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ _MIN_RIDGE = 30
 _BOX = np.ones((3, 3), np.uint8)
 #: Depth (cells) past which a wall cell counts as this deep (walls deep in unknown space).
 _MAX_DEPTH = 5.0
+#: Estimation noise of the mean ridge depth forgiven when counting whole layers.
+_SLACK = 0.05
 #: Value of a cell that is known but neither free nor occupied (between the thresholds).
 UNCERTAIN = 50
 
@@ -121,7 +124,7 @@ def match_thickness(a: OccupancyGrid, b: OccupancyGrid) -> tuple[OccupancyGrid, 
     wa, wb = half_width(a), half_width(b)
     if wa == 0.0 or wb == 0.0:
         return a, b
-    layers = math.floor(abs(wa - wb))
+    layers = math.floor(abs(wa - wb) + _SLACK)
     if layers == 0:
         return a, b
     if wa > wb:
