@@ -130,10 +130,24 @@ def evaluate(pair: Pair, methods: tuple[str, ...]) -> tuple[list[_Scored], int]:
         n = cfg.refine_top if name == "hough" else cfg.feature_max_hypotheses
         scored.extend(_refine(pair, _select(pair, hyps, n), pts, a_normals))
     if scored:
-        scored.sort(key=lambda s: -s.stats.quality)
+        scored.sort(key=lambda s: _rank(pair, s))
         scored[0] = _polish(pair, scored[0], pts, a_normals)
-        scored.sort(key=lambda s: -s.stats.quality)
+        scored.sort(key=lambda s: _rank(pair, s))
     return scored, total
+
+
+def _rank(pair: Pair, s: _Scored) -> tuple[bool, float]:
+    """Sort key: admissible hypotheses first, then by quality (best first).
+
+    A hypothesis is admissible when it passes every check of verification but the
+    margin (:func:`mrgs.fusion.verify.decide` with margin 1): one that cannot be
+    accepted whatever its runner-ups (a placement of B barely touching A, say, whose
+    few walls match and none conflicts) must not displace one that can. The margin
+    is still taken over every distinct hypothesis, admissible or not, so a pair
+    whose inadmissible hypotheses carry as much net evidence stays ambiguous.
+    """
+    reason = decide(s.stats, 1.0, s.constraint, pair.resolution, pair.config)
+    return (bool(reason), -s.stats.quality)
 
 
 def _margin(pair: Pair, scored: list[_Scored]) -> float:

@@ -17,7 +17,10 @@ def hough_hypotheses(pair: Pair) -> list[Hypothesis]:
 
     Every rotation candidate φ of the spectra's cross-correlation is tried as φ
     and φ + π (the spectrum's period is π); for each, the best translation peaks
-    of the coarse FFT correlation become hypotheses.
+    of the coarse FFT correlation become hypotheses. The shifts are ordered by
+    alternating the wall-correlation ranking and the ranking that adds free-space
+    overlap (:class:`mrgs.fusion.translate.TranslationSearch`), so that the refined
+    top few hold the best of both.
     """
     cfg = pair.config
     spec_a = hough_spectrum(pair.a.pixels, cfg.hough_angles, cfg.seed)
@@ -25,10 +28,15 @@ def hough_hypotheses(pair: Pair) -> list[Hypothesis]:
     rotations = rotation_candidates(spec_a, spec_b, cfg.rotation_peaks)
     search = TranslationSearch(pair.a, pair.b, pair.factor, cfg.conflict_weight)
     radius = max(1, round(cfg.distinct_distance / (pair.factor * pair.resolution)))
+    shifts = [shift for phi, _ in rotations for theta in (phi, phi + math.pi)
+              for shift in search.search(theta, cfg.translation_peaks, radius)]
+    by_walls = sorted(shifts, key=lambda s: -s.score)
+    by_overlap = sorted(shifts, key=lambda s: -s.overlap_score)
     out: list[Hypothesis] = []
-    for phi, _ in rotations:
-        for theta in (phi, phi + math.pi):
-            for shift in search.search(theta, cfg.translation_peaks, radius):
+    seen: set[int] = set()
+    for pair_of in zip(by_walls, by_overlap, strict=True):
+        for shift in pair_of:
+            if id(shift) not in seen:
+                seen.add(id(shift))
                 out.append(Hypothesis(pair.coarse_to_world(shift.matrix), "hough", shift.score))
-    out.sort(key=lambda h: -h.prior)
     return out

@@ -9,6 +9,13 @@ correlation). The score of a shift ``s`` is
 with ``Â_occ`` A's occupied image dilated by one cell: walls on walls count, walls
 on the other map's free space count against. All three sums are computed at once
 by the correlation theorem, so a rotation costs two forward FFTs and one inverse.
+
+A second ranking adds free-on-free agreement, ``C(s) + v Σ_u A_free(u) B_free(u − s)``
+(``v`` = :data:`FREE_WEIGHT`; one more inverse FFT). Wall correlation alone favours
+placements where only the two maps' long outer walls touch (a wall on a wall, with
+nothing of either map's free space to contradict it); shifts that also overlap the
+two maps' free space are the ones the seed's acceptance index would rank, and the
+peaks of both rankings are returned.
 """
 
 from __future__ import annotations
@@ -24,7 +31,10 @@ from scipy import fft as sfft
 from mrgs.fusion.prepare import MapView
 from mrgs.geometry import FloatArray
 
-__all__ = ["TranslationSearch"]
+__all__ = ["FREE_WEIGHT", "TranslationSearch"]
+
+#: Weight of free-on-free agreement in the second ranking of shifts (see the module).
+FREE_WEIGHT = 0.25
 
 F32 = npt.NDArray[np.float32]
 
@@ -35,6 +45,7 @@ class Shift:
 
     matrix: FloatArray
     score: float
+    overlap_score: float
 
 
 def _wrap_max(img: FloatArray, radius: int) -> FloatArray:
@@ -44,6 +55,15 @@ def _wrap_max(img: FloatArray, radius: int) -> FloatArray:
     kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
     out = np.asarray(cv2.dilate(padded, kernel)[radius:-radius, radius:-radius], np.float64)
     out[~np.isfinite(img)] = -np.inf
+    return out
+
+
+def _peaks(corr: FloatArray, valid: npt.NDArray[np.bool_], radius: int, k: int,
+           ) -> npt.NDArray[np.intp]:
+    """Flat indices of the ``k`` highest local maxima (``radius`` apart) of ``corr``."""
+    peaks = (corr == _wrap_max(corr, radius)) & valid
+    idx = np.flatnonzero(peaks)
+    out: npt.NDArray[np.intp] = idx[np.argsort(-corr.ravel()[idx])[:k]]
     return out
 
 
@@ -77,6 +97,7 @@ class TranslationSearch:
         fa_occ = sfft.rfft2(a_occ, self.shape)
         self.g1 = fa_dil - self.w * fa_free
         self.g2 = self.w * fa_occ
+        self.g3 = FREE_WEIGHT * fa_free
 
     def rotation(self, theta: float) -> FloatArray:
         """Matrix rotating coarse B pixels by ``theta`` into the canvas (about its centre)."""
@@ -102,24 +123,24 @@ class TranslationSearch:
         rb_free = cv2.warpAffine(self.b_free, m[:2], size, flags=cv2.INTER_LINEAR)
         fb_occ = sfft.rfft2(rb_occ, self.shape)
         fb_free = sfft.rfft2(rb_free, self.shape)
-        corr = sfft.irfft2(self.g1 * np.conj(fb_occ) - self.g2 * np.conj(fb_free), self.shape)
+        walls = sfft.irfft2(self.g1 * np.conj(fb_occ) - self.g2 * np.conj(fb_free), self.shape)
+        free = sfft.irfft2(self.g3 * np.conj(fb_free), self.shape)
         hf, wf = self.shape
         ha, wa = self.a_shape
         valid = np.zeros(self.shape, bool)
         rows = np.r_[0:ha, hf - self.side + 1:hf]
         cols = np.r_[0:wa, wf - self.side + 1:wf]
         valid[np.ix_(rows, cols)] = True
-        corr = np.where(valid, corr, -np.inf)
-        peaks = (corr == _wrap_max(corr, radius)) & valid
-        idx = np.flatnonzero(peaks)
-        vals = corr.ravel()[idx]
-        keep = idx[np.argsort(-vals)[:k]]
+        corr = np.where(valid, walls, -np.inf)
+        keep = _peaks(corr, valid, radius, k)
+        extra = [int(i) for i in _peaks(np.where(valid, walls + free, -np.inf), valid, radius, k)
+                 if int(i) not in set(keep.tolist())]
         out: list[Shift] = []
-        for flat in keep:
+        for flat in [*keep.tolist(), *extra]:
             i, j = divmod(int(flat), wf)
             dy = i if i < ha else i - hf
             dx = j if j < wa else j - wf
             t = np.eye(3)
             t[:2, 2] = (dx, dy)
-            out.append(Shift(t @ m, float(corr[i, j])))
+            out.append(Shift(t @ m, float(walls[i, j]), float(walls[i, j] + free[i, j])))
         return out
