@@ -107,3 +107,11 @@ def test_dilated_wall_pair_of_real_map_aligns(window: Window) -> None:
     assert result.accepted, result.reason
     dt, dr = result.transform.distance(truth)
     assert dt < 0.10 and dr < math.radians(1.0)
+
+
+def test_empty_and_wall_free_grids_are_left_alone() -> None:
+    empty = OccupancyGrid(np.zeros((0, 0), np.int8), 0.05)
+    free = OccupancyGrid(np.zeros((30, 30), np.int8), 0.05)
+    assert half_width(empty) == 0.0 and half_width(free) == 0.0
+    assert peel(empty, 2) is empty and peel(free, 2) is free
+    assert match_thickness(empty, free) == (empty, free)

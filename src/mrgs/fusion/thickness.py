@@ -74,7 +74,11 @@ def half_width(grid: OccupancyGrid) -> float:
     1 for walls one or two cells thick everywhere; 0 for a map with too few walls to
     tell.
     """
+    if grid.data.size == 0:  # OpenCV's transforms need cells
+        return 0.0
     wall = walls(grid.data)
+    if not wall.any():
+        return 0.0
     depth = _depth(grid.data, wall)
     ridge = depth[_ridge(depth)]
     if ridge.size < _MIN_RIDGE:
@@ -102,7 +106,7 @@ def peel(grid: OccupancyGrid, layers: int) -> OccupancyGrid:
     free nor occupied), as the map's own specks are set aside by verification;
     unknown cells are untouched.
     """
-    if layers <= 0:
+    if layers <= 0 or grid.data.size == 0:
         return grid
     wall = walls(grid.data)
     depth = _depth(grid.data, wall)
