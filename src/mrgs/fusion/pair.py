@@ -24,8 +24,8 @@ def views(a: OccupancyGrid, b: OccupancyGrid) -> tuple[MapView, MapView]:
     thicker-walled one peeled to the other's wall thickness
     (:func:`mrgs.fusion.thickness.match_thickness`), cropped to their known cells."""
     res = max(a.resolution, b.resolution)
-    ga, gb = match_thickness(resample(a, res), resample(b, res))
-    return MapView.of(ga), MapView.of(gb)
+    ga, gb = match_thickness(resample(a, res).crop(), resample(b, res).crop())
+    return MapView(ga), MapView(gb)  # peeling keeps the known cells: still cropped
 
 
 @dataclass(eq=False)
