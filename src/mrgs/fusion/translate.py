@@ -48,22 +48,22 @@ class Shift:
     overlap_score: float
 
 
-def _wrap_max(img: FloatArray, radius: int) -> FloatArray:
-    """Maximum over a ``(2r+1)²`` window with wrap-around borders (a grey dilation)."""
-    padded = np.pad(img, radius, mode="wrap").astype(np.float64)
-    padded[~np.isfinite(padded)] = -1e300
-    kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
-    out = np.asarray(cv2.dilate(padded, kernel)[radius:-radius, radius:-radius], np.float64)
-    out[~np.isfinite(img)] = -np.inf
-    return out
+_LOWEST = np.float32(np.finfo(np.float32).min)
 
 
-def _peaks(corr: FloatArray, valid: npt.NDArray[np.bool_], radius: int, k: int,
+def _peaks(score: FloatArray, valid: npt.NDArray[np.bool_], radius: int, k: int,
            ) -> npt.NDArray[np.intp]:
-    """Flat indices of the ``k`` highest local maxima (``radius`` apart) of ``corr``."""
-    peaks = (corr == _wrap_max(corr, radius)) & valid
-    idx = np.flatnonzero(peaks)
-    out: npt.NDArray[np.intp] = idx[np.argsort(-corr.ravel()[idx])[:k]]
+    """Flat indices of the ``k`` highest local maxima of ``score`` over ``valid`` shifts.
+
+    A local maximum is the largest value of its ``(2r+1)²`` window, with wrap-around
+    borders (the correlation is circular): a grey dilation in float32.
+    """
+    masked = np.where(valid, score, _LOWEST).astype(np.float32)
+    padded = np.pad(masked, radius, mode="wrap")
+    kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+    local = cv2.dilate(padded, kernel)[radius:-radius, radius:-radius]
+    idx = np.flatnonzero((masked >= local) & valid)
+    out: npt.NDArray[np.intp] = idx[np.argsort(-masked.ravel()[idx])[:k]]
     return out
 
 
@@ -98,6 +98,12 @@ class TranslationSearch:
         self.g1 = fa_dil - self.w * fa_free
         self.g2 = self.w * fa_occ
         self.g3 = FREE_WEIGHT * fa_free
+        hf, wf = self.shape
+        #: Shifts at which B's canvas overlaps A's image (the rest wrap around).
+        self.valid = np.zeros(self.shape, bool)
+        rows = np.r_[0:ha, hf - self.side + 1:hf]
+        cols = np.r_[0:wa, wf - self.side + 1:wf]
+        self.valid[np.ix_(rows, cols)] = True
 
     def rotation(self, theta: float) -> FloatArray:
         """Matrix rotating coarse B pixels by ``theta`` into the canvas (about its centre)."""
@@ -127,13 +133,8 @@ class TranslationSearch:
         free = sfft.irfft2(self.g3 * np.conj(fb_free), self.shape)
         hf, wf = self.shape
         ha, wa = self.a_shape
-        valid = np.zeros(self.shape, bool)
-        rows = np.r_[0:ha, hf - self.side + 1:hf]
-        cols = np.r_[0:wa, wf - self.side + 1:wf]
-        valid[np.ix_(rows, cols)] = True
-        corr = np.where(valid, walls, -np.inf)
-        keep = _peaks(corr, valid, radius, k)
-        extra = [int(i) for i in _peaks(np.where(valid, walls + free, -np.inf), valid, radius, k)
+        keep = _peaks(walls, self.valid, radius, k)
+        extra = [int(i) for i in _peaks(walls + free, self.valid, radius, k)
                  if int(i) not in set(keep.tolist())]
         out: list[Shift] = []
         for flat in [*keep.tolist(), *extra]:
