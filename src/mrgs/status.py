@@ -155,7 +155,8 @@ class RobotStatus:
     peers: dict[str, PeerStatus] = field(default_factory=dict)
     compression: CompressionStatus = field(default_factory=CompressionStatus)
     fusion: list[FusionRecord] = field(default_factory=list)
-    fusions_total: int = 0
+    fusions_total: int = 0           # global alignments computed by the merge tree
+    trackings_total: int = 0         # known transforms tracked (ICP + verification)
     complete: CompleteStatus | None = None
     versions_held: dict[str, int] = field(default_factory=dict)
     # own version tag (version_tag) -> wall time; the last MAX_TAGS

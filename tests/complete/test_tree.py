@@ -342,10 +342,14 @@ def test_member_pairs_are_tracked_when_the_mosaic_no_longer_verifies(
 
     tree = MergeTree(oracle, always_ok, track_growth=1.25, tracker=leaves_only)
     tree.update_many(maps)
+    assert tree.trackings_total == 0 and tree.fusions_total == oracle.calls
     calls = oracle.calls
     tree.update("r3", maps["r3"])
     assert oracle.calls == calls, "no global alignment for an unchanged team"
     assert tree.fusions_last_update == 0
+    tracked = tree.decisions_since(tree.decision_count - 4)
+    # every tracker call is counted: failed mosaics (not logged) and member pairs
+    assert tree.trackings_total >= sum(d.source.startswith("tracked") for d in tracked) > 0
     assert any(d.source == "tracked-members" and d.accepted
                for d in tree.decisions_since(tree.decision_count - 4))
     assert_transforms_match(tree, truth, "r0")

@@ -164,6 +164,7 @@ class PairFuser:
         """Refine (tracker / keeper) or score a known transform on the current maps."""
         tracker = self._keeper if keep else self._tracker
         if tracker is not None:
+            self.stats.trackings += 1
             res = tracker(a.grid, b.grid, prior)
             ok, t, acc, ov, why = (res.accepted, res.transform, res.acceptance, res.overlap,
                                    res.reason)
@@ -199,6 +200,7 @@ class PairFuser:
         pairs = sorted(self._prior_pairs(a, b, fresh_only=True),
                        key=lambda p: (-size[p[0]] - size[p[1]], p[0], p[1]))
         for ra, rb, rel in pairs[: self._member_pairs]:
+            self.stats.trackings += 1
             res = self._tracker(self.leaves[ra].grid, self.leaves[rb].grid, rel)
             self.stats.record(FusionDecision((ra,), (rb,), res.accepted, res.acceptance,
                                               res.overlap, res.reason, "tracked-members"))

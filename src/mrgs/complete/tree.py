@@ -150,6 +150,11 @@ class MergeTree:
         return self._stats.fusions_total
 
     @property
+    def trackings_total(self) -> int:
+        """Known transforms refined and verified by the tracker since the tree was made."""
+        return self._stats.trackings
+
+    @property
     def decisions(self) -> list[FusionDecision]:
         """The last 1000 fusion decisions, oldest first."""
         return list(self._stats.decisions)

@@ -83,6 +83,7 @@ class Stats:
     decisions: deque[FusionDecision] = field(default_factory=lambda: deque(maxlen=1000))
     decision_count: int = 0
     verifications: int = 0
+    trackings: int = 0   # tracker calls (ICP + verification of a known transform)
 
     def record(self, decision: FusionDecision) -> None:
         self.decisions.append(decision)

@@ -75,6 +75,11 @@ class FusionWorker:
         """Alignments computed so far."""
         return self._tree.fusions_total
 
+    @property
+    def trackings_total(self) -> int:
+        """Known transforms tracked (refined and verified) so far."""
+        return self._tree.trackings_total
+
     def idle(self) -> bool:
         """True when nothing is queued or running."""
         with self._cond:

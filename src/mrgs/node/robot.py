@@ -381,6 +381,7 @@ class RobotNode:
             compression=replace(self.stream.compression),
             fusion=book.fusion_log(),
             fusions_total=0 if self.worker is None else self.worker.fusions_total,
+            trackings_total=0 if self.worker is None else self.worker.trackings_total,
             complete=self._complete_poses(),
             versions_held=held,
             published=book.published_tags(), included_at=book.included_at(),
