@@ -28,14 +28,18 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 from mrgs.errors import BagError, ConfigError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 
-__all__ = ["POSE_RATE", "BagSource", "SourceItem", "SourceMap", "SourcePose", "SourceSpec",
-           "load_source", "looped", "merge_poses", "parse_source", "replay"]
+if TYPE_CHECKING:
+    from mrgs.io.carmen import Scans
+
+__all__ = ["POSE_RATE", "BagSource", "ScansSource", "SourceItem", "SourceMap", "SourcePose",
+           "SourceSpec", "load_source", "looped", "merge_poses", "parse_source", "replay",
+           "scan_maps"]
 
 _BAG_SUFFIXES = {".bag", ".db3", ".mcap"}
 _LOG_SUFFIXES = {".log", ".clf", ".gz", ".bz2", ".carmen"}
@@ -233,15 +237,37 @@ class _Looped:
 
 def _log_maps(spec: SourceSpec, frame_id: str) -> Iterator[SourceItem]:
     from mrgs.io.carmen import read_scans
-    from mrgs.mapping import map_stream
 
     scans = read_scans(spec.target)
     if spec.run is not None:
         from mrgs.mapping.runs import split_runs
 
         scans = split_runs(scans, spec.run[1])[spec.run[0]].scans
+    yield from scan_maps(scans, spec.every, spec.resolution, frame_id)
+
+
+class ScansSource:
+    """A source over scans already read (one robot's run of a log), mapped again at every
+    iteration: many robots cut from one log read it once (``mrgs bench scale``)."""
+
+    def __init__(self, scans: Scans, every: int = 25, resolution: float = 0.05,
+                 frame_id: str = "map") -> None:
+        if every < 1:
+            raise ConfigError(f"--every must be >= 1, got {every}")
+        self.scans, self.every, self.resolution, self.frame_id = (
+            scans, every, resolution, frame_id)
+
+    def __iter__(self) -> Iterator[SourceItem]:
+        return scan_maps(self.scans, self.every, self.resolution, self.frame_id)
+
+
+def scan_maps(scans: Scans, every: int, resolution: float, frame_id: str
+              ) -> Iterator[SourceItem]:
+    """Scans through the known-pose mapper: a map every ``every`` scans, every scan's pose."""
+    from mrgs.mapping import map_stream
+
     done = 0
-    for update in map_stream(scans, spec.every, resolution=spec.resolution, frame_id=frame_id):
+    for update in map_stream(scans, every, resolution=resolution, frame_id=frame_id):
         for i in range(done, update.n_scans - 1):  # the scans' poses before this map
             yield SourcePose(float(scans.stamps[i]), scans.pose(i))
         done = update.n_scans

@@ -1,0 +1,325 @@
+"""``mrgs bench scale``: teams of 8 to 64 real robot nodes in one process, cost against n.
+
+For each team size n, one corrected CARMEN log (default: Freiburg 079, 4,791 scans) is
+split into n disjoint, contiguous robot runs (:func:`mrgs.mapping.runs.split_runs`, each
+in its own frame). Each run feeds one real :class:`~mrgs.node.robot.RobotNode` in
+``distributed`` mode (it maps, publishes and fuses) through the known-pose mapper, a map
+every ``every`` scans; the nodes talk over one in-memory hub
+(:class:`~mrgs.transport.MemoryHub`) with the real dam, wire, codecs, signatures, merge
+tree, tracker and aligner. Every robot publishes every map (``DamPolicy.every_map``).
+
+Two phases. **Start-up**: every robot publishes its first map at once, and the team
+forms: it ends when every robot has placed every robot (or, if some cannot be placed,
+when every robot holds every first map and its fusion thread is idle). **Steady state**:
+the rest of each run is replayed, paced to last ``--replay-s`` seconds whatever n (so
+the team publishes its ``n × (maps - 1)`` further updates in about the same time; a
+fusion thread that falls behind merges only the newest map of each robot). The team has
+converged as a mission has (:func:`mrgs.node.mission.convergence`: every robot placed
+every robot, merged every final map, and all complete maps agree).
+
+Measured per n (U = map updates the team published; means over robots):
+
+* ``bytes_per_update``: bytes a robot sent (every channel) per map update it published;
+  ``bytes_received_per_update``: bytes a robot received per teammate update;
+* ``global_alignments_per_update`` / ``trackings_per_update``: global alignments
+  (searches) and trackings (ICP + verification of a known transform) a robot's merge
+  tree ran, per team map update; ``team_…``: the whole team's, per map update;
+* the same after start-up (``steady``): from the end of start-up to convergence (the
+  quiet-time refresh included), per map update published in that time;
+* ``converged`` and ``wall_s`` (start to convergence; inflated by the machine's load).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import secrets
+import shutil
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mrgs.errors import ConfigError
+
+__all__ = ["LOGS", "ScaleConfig", "Tally", "register", "run_team", "tally"]
+
+#: Corrected logs of the shared collection (name -> relative path).
+LOGS: dict[str, str] = {
+    "fr079": "fr079/freiburg-079-corrected.log.gz",
+    "intel": "intel/intel-corrected.log",
+    "aces": "aces/aces-corrected.log",
+}
+
+
+@dataclass(frozen=True)
+class ScaleConfig:
+    """How each team runs."""
+
+    log: Path
+    maps: int = 3              # maps each robot publishes (sets ``every``)
+    every: int | None = None   # scans per map (overrides ``maps``)
+    resolution: float = 0.1
+    replay_s: float = 20.0     # wall seconds each robot's replay lasts
+    timeout: float = 900.0
+    poll: float = 2.0
+    out: Path = Path("/tmp/mrgs-scale")
+
+
+@dataclass(frozen=True)
+class Tally:
+    """The team's counters at one moment (sums over robots)."""
+
+    updates: int
+    bytes_sent: int
+    bytes_received: int
+    alignments: int
+    trackings: int
+
+
+def tally(statuses: dict[str, Any]) -> Tally:
+    """Sum the counters of :class:`~mrgs.status.RobotStatus` values."""
+    sts = list(statuses.values())
+    return Tally(sum(s.map_version or 0 for s in sts), sum(s.bytes_sent for s in sts),
+                 sum(s.bytes_received for s in sts), sum(s.fusions_total for s in sts),
+                 sum(s.trackings_total for s in sts))
+
+
+class GatedRun:
+    """One robot's run as a source: the first map at once, then, once ``gate`` opens, the
+    rest paced so that it lasts ``replay_s`` wall seconds (poses stamped when replayed)."""
+
+    def __init__(self, source: Any, gate: threading.Event, abort: threading.Event,
+                 span: float, replay_s: float) -> None:
+        self.source, self.gate, self.abort = source, gate, abort
+        self.speed = span / replay_s if replay_s > 0 else 0.0
+
+    def __iter__(self) -> Iterator[Any]:
+        from mrgs.node.sources import SourceMap, SourcePose
+
+        items = iter(self.source)
+        for item in items:
+            yield item
+            if isinstance(item, SourceMap):
+                break
+        while not self.gate.wait(0.2):
+            if self.abort.is_set():
+                return
+        t0, wall0 = None, time.monotonic()
+        for item in items:
+            t0 = item.stamp if t0 is None else t0
+            if self.speed > 0:
+                delay = wall0 + (item.stamp - t0) / self.speed - time.monotonic()
+                if delay > 0 and self.abort.wait(delay):
+                    return
+            yield SourcePose(time.time(), item.pose) if isinstance(item, SourcePose) else item
+
+
+def _read(log: Path) -> Any:
+    from mrgs.io.carmen import read_scans
+
+    return read_scans(log)
+
+
+def _nodes(scans: Any, n: int, cfg: ScaleConfig, folder: Path, gate: threading.Event,
+           abort: threading.Event) -> tuple[list[Any], dict[str, Any]]:
+    """The n robot nodes over one hub, and what was run."""
+    from mrgs.dam import DamPolicy
+    from mrgs.mapping.runs import split_runs
+    from mrgs.node.robot import NodeConfig, RobotNode
+    from mrgs.node.sources import ScansSource
+    from mrgs.transport import MemoryHub
+
+    runs = split_runs(scans, n, names=[f"r{i:02d}" for i in range(n)])
+    every = cfg.every or max(1, math.ceil(min(len(r.scans) for r in runs) / cfg.maps))
+    hub, key = MemoryHub(), secrets.token_bytes(32)
+    nodes = []
+    for r in runs:
+        nc = NodeConfig(robot_id=r.name, team="scale", key=key, mode="distributed",
+                        out=folder / r.name, speed=0.0, dam=DamPolicy.every_map(),
+                        write_interval=2.0)
+        first = float(r.scans.stamps[min(every, len(r.scans)) - 1])
+        span = float(r.scans.stamps[-1]) - first
+        src = GatedRun(ScansSource(r.scans, every, cfg.resolution, f"{r.name}/map"),
+                       gate, abort, span, cfg.replay_s)
+        nodes.append(RobotNode(nc, hub.connect(r.name), src))
+    info = {"every": every, "scans_per_robot": min(len(r.scans) for r in runs),
+            "resolution": cfg.resolution, "replay_s": cfg.replay_s, "maps": cfg.maps}
+    return nodes, info
+
+
+def _formed(nodes: list[Any], statuses: dict[str, Any]) -> bool:
+    """Start-up is over: every robot placed every robot, or holds every robot's first map
+    and has nothing left to fuse."""
+    robots = set(statuses)
+    if all(s.complete is not None and robots <= set(s.complete.placed)
+           for s in statuses.values()):
+        return True
+    return all(robots <= set(s.versions_held) for s in statuses.values()) and all(
+        nd.worker is not None and nd.worker.idle() for nd in nodes)
+
+
+def _watch(nodes: list[Any], cfg: ScaleConfig, gate: threading.Event, t0: float
+           ) -> tuple[bool, str, dict[str, Any], Tally | None, dict[str, float]]:
+    """Open ``gate`` when start-up is over; poll until converged or timed out:
+    (converged, reason, statuses, start-up tally, moments)."""
+    from mrgs.node.mission import RobotPlan, convergence
+
+    plans = [RobotPlan(n.cfg.robot_id, "distributed", "scans") for n in nodes]
+    startup: Tally | None = None
+    moments: dict[str, float] = {}
+    wait = threading.Event()
+    while True:
+        statuses = {n.cfg.robot_id: n.status() for n in nodes}
+        now = time.monotonic() - t0
+        if startup is None and _formed(nodes, statuses):
+            startup, moments["startup_s"] = tally(statuses), now
+            gate.set()
+        if "replay_end_s" not in moments and gate.is_set() and all(
+                s.source_done for s in statuses.values()):
+            moments["replay_end_s"] = now
+        ok, why = convergence(statuses, plans)
+        if (ok and gate.is_set()) or now > cfg.timeout:
+            return ok, why, statuses, startup, moments
+        wait.wait(cfg.poll)
+
+
+def _per(a: float, b: float) -> float | None:
+    return a / b if b > 0 else None
+
+
+def _figures(n: int, statuses: dict[str, Any], startup: Tally | None) -> dict[str, Any]:
+    """Per-update figures from the final statuses (see the module docstring)."""
+    end = tally(statuses)
+    sts = list(statuses.values())
+    own = [_per(s.bytes_sent, s.map_version or 0) for s in sts]
+    recv = [_per(s.bytes_received, end.updates - (s.map_version or 0)) for s in sts]
+    out: dict[str, Any] = {
+        "updates": end.updates,
+        "bytes_per_update": _mean(own),
+        "bytes_received_per_update": _mean(recv),
+        "team_bytes_per_update": _per(end.bytes_sent, end.updates),
+        "global_alignments_per_update": _per(end.alignments / n, end.updates),
+        "trackings_per_update": _per(end.trackings / n, end.updates),
+        "team_global_alignments_per_update": _per(end.alignments, end.updates),
+        "team_trackings_per_update": _per(end.trackings, end.updates),
+        "global_alignments": end.alignments, "trackings": end.trackings,
+        "log2_n": math.log2(n),
+    }
+    if startup is not None:
+        du = end.updates - startup.updates
+        out["steady"] = {
+            "updates": du,
+            "global_alignments_per_update": _per((end.alignments - startup.alignments) / n, du),
+            "trackings_per_update": _per((end.trackings - startup.trackings) / n, du),
+            "team_global_alignments_per_update": _per(end.alignments - startup.alignments, du),
+            "team_trackings_per_update": _per(end.trackings - startup.trackings, du),
+            "team_bytes_per_update": _per(end.bytes_sent - startup.bytes_sent, du),
+        }
+    return out
+
+
+def _mean(values: list[float | None]) -> float | None:
+    vals = [v for v in values if v is not None]
+    return sum(vals) / len(vals) if vals else None
+
+
+def run_team(scans: Any, n: int, cfg: ScaleConfig) -> dict[str, Any]:
+    """Run one team of ``n`` robots until it converges or times out; its figures."""
+    folder = cfg.out / f"n{n}"
+    shutil.rmtree(folder, ignore_errors=True)
+    gate, abort = threading.Event(), threading.Event()
+    nodes, info = _nodes(scans, n, cfg, folder, gate, abort)
+    threads = [threading.Thread(target=nd.run, name=f"robot-{nd.cfg.robot_id}", daemon=True)
+               for nd in nodes]
+    t0 = time.monotonic()
+    for t in threads:
+        t.start()
+    try:
+        ok, why, statuses, startup, moments = _watch(nodes, cfg, gate, t0)
+        wall = time.monotonic() - t0
+    finally:
+        abort.set()
+        for nd in nodes:
+            nd.stop(grace=1.0)
+        for t in threads:
+            t.join(30)
+    return {"n": n, "converged": ok, "reason": why, "wall_s": wall, **moments, **info,
+            **_figures(n, statuses, startup)}
+
+
+def _path(name: str) -> Path:
+    from mrgs.datasets import shared_data_dir
+
+    if name in LOGS:
+        root = shared_data_dir()
+        if root is None:
+            raise ConfigError("the shared data folder is needed (set MRGS_DATA)")
+        return root / LOGS[name]
+    p = Path(name)
+    if not p.exists():
+        raise ConfigError(f"no such log {name!r}: use one of {sorted(LOGS)} or a path")
+    return p
+
+
+def register(sub: Any) -> None:
+    """Add ``mrgs bench scale``."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "scale", help="8 to 64 robot nodes in one process over the in-memory hub: cost "
+                      "per map update against n",
+        description=__doc__.splitlines()[0] if __doc__ else None,
+    )
+    p.add_argument("--robots", default="8,16,32,64", help="team sizes, comma-separated")
+    p.add_argument("--log", default="fr079", help=f"log name ({', '.join(LOGS)}) or path")
+    p.add_argument("--maps", type=int, default=3, help="maps each robot publishes")
+    p.add_argument("--every", type=int, help="scans per map (overrides --maps)")
+    p.add_argument("--resolution", type=float, default=0.1, help="map resolution (m)")
+    p.add_argument("--replay-s", type=float, default=20.0,
+                   help="wall seconds each robot's replay lasts (0: as fast as possible)")
+    p.add_argument("--timeout", type=float, default=900.0, help="seconds per team")
+    p.add_argument("--out", type=Path, default=Path("/tmp/mrgs-scale"),
+                   help="robots' output folders")
+    p.add_argument("--json", type=Path, help="write the results as JSON")
+    p.add_argument("--plot", type=Path, help="write a plot of cost against n (PNG)")
+    p.set_defaults(func=_run)
+
+
+def _sizes(spec: str) -> list[int]:
+    try:
+        sizes = [int(s) for s in spec.split(",") if s.strip()]
+    except ValueError:
+        raise ConfigError(f"--robots must be comma-separated integers, got {spec!r}") from None
+    if not sizes or min(sizes) < 2:
+        raise ConfigError(f"--robots needs team sizes >= 2, got {spec!r}")
+    return sizes
+
+
+def _run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from mrgs.bench.scale_report import plot, table
+
+    sizes = _sizes(args.robots)
+    cfg = ScaleConfig(_path(args.log), args.maps, args.every, args.resolution, args.replay_s,
+                      args.timeout, out=args.out)
+    console = Console(width=200)
+    scans = _read(cfg.log)
+    rows = {}
+    for n in sizes:
+        console.print(f"team of {n} robots ...")
+        rows[n] = run_team(scans, n, cfg)
+        if args.json:   # written after every team: a long run keeps what it measured
+            _write(args.json, cfg, rows)
+    console.print(table(rows, cfg.log.name))
+    if args.plot:
+        plot(rows, args.plot)
+    return 0 if all(r["converged"] for r in rows.values()) else 1
+
+
+def _write(path: Path, cfg: ScaleConfig, rows: dict[int, dict[str, Any]]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc = {"log": str(cfg.log), "robots": {str(n): r for n, r in rows.items()}}
+    path.write_text(json.dumps(doc, indent=2))
