@@ -1,0 +1,95 @@
+from __future__ import annotations
+
+import json
+import threading
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mrgs.bench.scale import GatedRun, _sizes, tally
+from mrgs.bench.scale_report import growth
+from mrgs.cli.main import main
+from mrgs.errors import ConfigError
+from mrgs.geometry import Pose2
+from mrgs.grid import OccupancyGrid
+from mrgs.node.sources import SourceMap, SourcePose
+from mrgs.status import RobotStatus
+
+
+def _grid() -> OccupancyGrid:
+    return OccupancyGrid(np.zeros((4, 4), dtype=np.int8), 0.1)
+
+
+def test_gated_run_holds_everything_after_the_first_map_until_the_gate_opens() -> None:
+    items = [SourcePose(0.0, Pose2()), SourceMap(1.0, _grid(), Pose2()),
+             SourcePose(1.5, Pose2(1, 0, 0)), SourceMap(2.0, _grid(), None)]
+    gate, abort = threading.Event(), threading.Event()
+    got: list[object] = []
+    src = GatedRun(items, gate, abort, span=1.0, replay_s=0.0)
+    t = threading.Thread(target=lambda: got.extend(src))
+    t.start()
+    t.join(0.5)
+    assert t.is_alive() and got == items[:2]
+    gate.set()
+    t.join(5)
+    assert not t.is_alive() and len(got) == 4
+    assert got[3] is items[3]
+    assert isinstance(got[2], SourcePose) and got[2].pose == Pose2(1, 0, 0)
+
+
+def test_gated_run_stops_on_abort() -> None:
+    items = [SourceMap(1.0, _grid(), None), SourceMap(2.0, _grid(), None)]
+    gate, abort = threading.Event(), threading.Event()
+    abort.set()
+    assert list(GatedRun(items, gate, abort, 1.0, 1.0)) == items[:1]
+
+
+def test_tally_sums_robot_counters() -> None:
+    sts = {"a": RobotStatus(robot="a", map_version=3, bytes_sent=10, bytes_received=5,
+                            fusions_total=2, trackings_total=7),
+           "b": RobotStatus(robot="b", map_version=None, bytes_sent=1, fusions_total=1)}
+    t = tally(sts)
+    assert (t.updates, t.bytes_sent, t.bytes_received, t.alignments, t.trackings) == (
+        3, 11, 5, 3, 7)
+
+
+def test_sizes_and_growth() -> None:
+    assert _sizes("8,16") == [8, 16]
+    for bad in ("", "1", "8,x"):
+        with pytest.raises(ConfigError):
+            _sizes(bad)
+    rows = {8: {"k": 2.0}, 16: {"k": 5.0}, 32: {"k": None}}
+    assert growth(rows, "k") == {"16": 2.5, "32": None}
+
+
+@pytest.mark.slow
+def test_three_robots_converge_and_counters_agree(
+        data_file: Callable[[str], Path], tmp_path: Path) -> None:
+    log = data_file("intel/intel-corrected.log")
+    out = tmp_path / "scale.json"
+    rc = main(["bench", "scale", "--robots", "3", "--log", str(log), "--replay-s", "3",
+               "--timeout", "240", "--out", str(tmp_path / "robots"), "--json", str(out),
+               "--plot", str(tmp_path / "scale.png")])
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    r = doc["robots"]["3"]
+    assert r["converged"] is True
+    for key in ("wall_s", "bytes_per_update", "global_alignments_per_update",
+                "trackings_per_update"):
+        assert isinstance(r[key], float) and r[key] >= 0.0
+    assert r["updates"] >= 3 * r["maps"]   # every robot published every map
+    assert r["global_alignments_per_update"] * 3 * r["updates"] == pytest.approx(
+        r["global_alignments"])
+    assert r["trackings_per_update"] * 3 * r["updates"] == pytest.approx(r["trackings"])
+    assert r["team_global_alignments_per_update"] == pytest.approx(
+        3 * r["global_alignments_per_update"])
+    assert r["global_alignments"] >= 1   # someone searched; a robot placed two others
+    steady = r["steady"]
+    assert 0 < steady["updates"] < r["updates"]
+    assert steady["team_global_alignments_per_update"] * steady["updates"] <= (
+        r["global_alignments"] + 1e-9)
+    assert r["bytes_per_update"] > 0 and r["bytes_received_per_update"] > 0
+    assert r["startup_s"] <= r["replay_end_s"] <= r["wall_s"]
+    assert (tmp_path / "scale.png").stat().st_size > 0
