@@ -24,6 +24,7 @@ Measured per n (U = map updates the team published; means over robots):
 * ``global_alignments_per_update`` / ``trackings_per_update``: global alignments
   (searches) and trackings (ICP + verification of a known transform) a robot's merge
   tree ran, per team map update; ``team_…``: the whole team's, per map update;
+* at start-up (``startup``): global alignments and trackings per robot to form the team;
 * the same after start-up (``steady``): from the end of start-up to convergence (the
   quiet-time refresh included), per map update published in that time;
 * ``converged`` and ``wall_s`` (start to convergence; inflated by the machine's load).
@@ -210,6 +211,10 @@ def _figures(n: int, statuses: dict[str, Any], startup: Tally | None) -> dict[st
         "log2_n": math.log2(n),
     }
     if startup is not None:
+        out["startup"] = {"updates": startup.updates,
+                          "global_alignments_per_robot": startup.alignments / n,
+                          "trackings_per_robot": startup.trackings / n,
+                          "bytes_sent_per_robot": startup.bytes_sent / n}
         du = end.updates - startup.updates
         out["steady"] = {
             "updates": du,

@@ -69,6 +69,10 @@ def plot(rows: dict[int, dict[str, Any]], path: Path) -> None:
     team = [rows[n].get("team_global_alignments_per_update") for n in ns]
     axes[0].plot(ns, [math.nan if y is None else y for y in team], "s--",
                  label="team global alignments / update")
+    steady = [(rows[n].get("steady") or {}).get("team_global_alignments_per_update")
+              for n in ns]
+    axes[0].plot(ns, [math.nan if y is None else y for y in steady], "^--",
+                 label="team global alignments / update after start-up")
     axes[0].axhline(1.0, color="grey", lw=0.8, ls=":")
     axes[1].plot(ns, [rows[n].get("bytes_per_update") or math.nan for n in ns], "o-",
                  label="bytes sent / own update")
@@ -80,6 +84,7 @@ def plot(rows: dict[int, dict[str, Any]], path: Path) -> None:
             ax.plot(ns, [y0 * math.log2(n) / math.log2(ns[0]) for n in ns], color="grey",
                     lw=0.8, label="∝ log2 n")
         ax.set_xscale("log", base=2)
+        ax.set_xticks(ns, [str(n) for n in ns])
         ax.set_yscale("log")
         ax.set_xlabel("robots n")
         ax.legend(fontsize=8)
