@@ -17,7 +17,8 @@ fusion thread that falls behind merges only the newest map of each robot). The t
 converged as a mission has (:func:`mrgs.node.mission.convergence`: every robot placed
 every robot, merged every final map, and all complete maps agree).
 
-Measured per n (U = map updates the team published; means over robots):
+Measured per n (U = map updates the team published; bytes: means over robots; merge
+work: means over fusing robots, see ``--fusers``):
 
 * ``bytes_per_update``: bytes a robot sent (every channel) per map update it published;
   ``bytes_received_per_update``: bytes a robot received per teammate update;
@@ -67,6 +68,7 @@ class ScaleConfig:
     replay_s: float = 20.0     # wall seconds each robot's replay lasts
     timeout: float = 900.0
     poll: float = 2.0
+    fusers: int | None = None  # robots that fuse (the first ones); None: every robot
     out: Path = Path("/tmp/mrgs-scale")
 
 
@@ -138,8 +140,10 @@ def _nodes(scans: Any, n: int, cfg: ScaleConfig, folder: Path, gate: threading.E
     every = cfg.every or max(1, math.ceil(min(len(r.scans) for r in runs) / cfg.maps))
     hub, key = MemoryHub(), secrets.token_bytes(32)
     nodes = []
-    for r in runs:
-        nc = NodeConfig(robot_id=r.name, team="scale", key=key, mode="distributed",
+    fusers = n if cfg.fusers is None else min(n, cfg.fusers)
+    for i, r in enumerate(runs):
+        mode = "distributed" if i < fusers else "mapper"
+        nc = NodeConfig(robot_id=r.name, team="scale", key=key, mode=mode,
                         out=folder / r.name, speed=0.0, dam=DamPolicy.every_map(),
                         write_interval=2.0)
         first = float(r.scans.stamps[min(every, len(r.scans)) - 1])
@@ -148,19 +152,21 @@ def _nodes(scans: Any, n: int, cfg: ScaleConfig, folder: Path, gate: threading.E
                        gate, abort, span, cfg.replay_s)
         nodes.append(RobotNode(nc, hub.connect(r.name), src))
     info = {"every": every, "scans_per_robot": min(len(r.scans) for r in runs),
-            "resolution": cfg.resolution, "replay_s": cfg.replay_s, "maps": cfg.maps}
+            "resolution": cfg.resolution, "replay_s": cfg.replay_s, "maps": cfg.maps,
+            "fusers": fusers}
     return nodes, info
 
 
 def _formed(nodes: list[Any], statuses: dict[str, Any]) -> bool:
-    """Start-up is over: every robot placed every robot, or holds every robot's first map
-    and has nothing left to fuse."""
+    """Start-up is over: every fusing robot placed every robot, or holds every robot's
+    first map and has nothing left to fuse."""
     robots = set(statuses)
-    if all(s.complete is not None and robots <= set(s.complete.placed)
-           for s in statuses.values()):
+    fusers = [nd for nd in nodes if nd.worker is not None]
+    sts = [statuses[nd.cfg.robot_id] for nd in fusers]
+    if all(s.complete is not None and robots <= set(s.complete.placed) for s in sts):
         return True
-    return all(robots <= set(s.versions_held) for s in statuses.values()) and all(
-        nd.worker is not None and nd.worker.idle() for nd in nodes)
+    return all(robots <= set(s.versions_held) for s in sts) and all(
+        nd.worker.idle() for nd in fusers)
 
 
 def _watch(nodes: list[Any], cfg: ScaleConfig, gate: threading.Event, t0: float
@@ -169,7 +175,7 @@ def _watch(nodes: list[Any], cfg: ScaleConfig, gate: threading.Event, t0: float
     (converged, reason, statuses, start-up tally, moments)."""
     from mrgs.node.mission import RobotPlan, convergence
 
-    plans = [RobotPlan(n.cfg.robot_id, "distributed", "scans") for n in nodes]
+    plans = [RobotPlan(n.cfg.robot_id, n.cfg.mode, "scans") for n in nodes]
     startup: Tally | None = None
     moments: dict[str, float] = {}
     wait = threading.Event()
@@ -192,36 +198,43 @@ def _per(a: float, b: float) -> float | None:
     return a / b if b > 0 else None
 
 
-def _figures(n: int, statuses: dict[str, Any], startup: Tally | None) -> dict[str, Any]:
-    """Per-update figures from the final statuses (see the module docstring)."""
+def _figures(n: int, fusers: int, statuses: dict[str, Any], startup: Tally | None
+             ) -> dict[str, Any]:
+    """Per-update figures from the final statuses (see the module docstring).
+
+    Merge work is per fusing robot; the team's is ``n`` times that (measured exactly when
+    every robot fuses; when only some do, an estimate: without shared alignments every
+    robot's tree does the same work on the same maps)."""
     end = tally(statuses)
     sts = list(statuses.values())
     own = [_per(s.bytes_sent, s.map_version or 0) for s in sts]
-    recv = [_per(s.bytes_received, end.updates - (s.map_version or 0)) for s in sts]
+    recv = [_per(s.bytes_received, end.updates - (s.map_version or 0)) for s in sts
+            if s.mode != "mapper"]   # a mapper subscribes to no teammate's map
     out: dict[str, Any] = {
         "updates": end.updates,
         "bytes_per_update": _mean(own),
         "bytes_received_per_update": _mean(recv),
         "team_bytes_per_update": _per(end.bytes_sent, end.updates),
-        "global_alignments_per_update": _per(end.alignments / n, end.updates),
-        "trackings_per_update": _per(end.trackings / n, end.updates),
-        "team_global_alignments_per_update": _per(end.alignments, end.updates),
-        "team_trackings_per_update": _per(end.trackings, end.updates),
+        "global_alignments_per_update": _per(end.alignments / fusers, end.updates),
+        "trackings_per_update": _per(end.trackings / fusers, end.updates),
+        "team_global_alignments_per_update": _per(end.alignments * n / fusers, end.updates),
+        "team_trackings_per_update": _per(end.trackings * n / fusers, end.updates),
         "global_alignments": end.alignments, "trackings": end.trackings,
         "log2_n": math.log2(n),
     }
     if startup is not None:
         out["startup"] = {"updates": startup.updates,
-                          "global_alignments_per_robot": startup.alignments / n,
-                          "trackings_per_robot": startup.trackings / n,
+                          "global_alignments_per_robot": startup.alignments / fusers,
+                          "trackings_per_robot": startup.trackings / fusers,
                           "bytes_sent_per_robot": startup.bytes_sent / n}
         du = end.updates - startup.updates
+        da, dt = end.alignments - startup.alignments, end.trackings - startup.trackings
         out["steady"] = {
             "updates": du,
-            "global_alignments_per_update": _per((end.alignments - startup.alignments) / n, du),
-            "trackings_per_update": _per((end.trackings - startup.trackings) / n, du),
-            "team_global_alignments_per_update": _per(end.alignments - startup.alignments, du),
-            "team_trackings_per_update": _per(end.trackings - startup.trackings, du),
+            "global_alignments_per_update": _per(da / fusers, du),
+            "trackings_per_update": _per(dt / fusers, du),
+            "team_global_alignments_per_update": _per(da * n / fusers, du),
+            "team_trackings_per_update": _per(dt * n / fusers, du),
             "team_bytes_per_update": _per(end.bytes_sent - startup.bytes_sent, du),
         }
     return out
@@ -253,7 +266,7 @@ def run_team(scans: Any, n: int, cfg: ScaleConfig) -> dict[str, Any]:
         for t in threads:
             t.join(30)
     return {"n": n, "converged": ok, "reason": why, "wall_s": wall, **moments, **info,
-            **_figures(n, statuses, startup)}
+            **_figures(n, info["fusers"], statuses, startup)}
 
 
 def _path(name: str) -> Path:
@@ -285,6 +298,8 @@ def register(sub: Any) -> None:
     p.add_argument("--replay-s", type=float, default=20.0,
                    help="wall seconds each robot's replay lasts (0: as fast as possible)")
     p.add_argument("--timeout", type=float, default=900.0, help="seconds per team")
+    p.add_argument("--fusers", type=int,
+                   help="only the first K robots fuse, the others only map (default: all)")
     p.add_argument("--out", type=Path, default=Path("/tmp/mrgs-scale"),
                    help="robots' output folders")
     p.add_argument("--json", type=Path, help="write the results as JSON")
@@ -309,7 +324,7 @@ def _run(args: argparse.Namespace) -> int:
 
     sizes = _sizes(args.robots)
     cfg = ScaleConfig(_path(args.log), args.maps, args.every, args.resolution, args.replay_s,
-                      args.timeout, out=args.out)
+                      args.timeout, out=args.out, fusers=args.fusers)
     console = Console(width=200)
     scans = _read(cfg.log)
     rows = {}
