@@ -3,7 +3,8 @@
 For each team size n, one corrected CARMEN log (default: Freiburg 079, 4,791 scans) is
 split into n disjoint, contiguous robot runs (:func:`mrgs.mapping.runs.split_runs`, each
 in its own frame). Each run feeds one real :class:`~mrgs.node.robot.RobotNode` in
-``distributed`` mode (it maps, publishes and fuses) through the known-pose mapper, a map
+``distributed`` mode (it maps, publishes and fuses; with ``--fusers K`` only the first K
+do, the others are mappers) through the known-pose mapper, a map
 every ``every`` scans; the nodes talk over one in-memory hub
 (:class:`~mrgs.transport.MemoryHub`) with the real dam, wire, codecs, signatures, merge
 tree, tracker and aligner. Every robot publishes every map (``DamPolicy.every_map``).
@@ -21,10 +22,11 @@ Measured per n (U = map updates the team published; bytes: means over robots; me
 work: means over fusing robots, see ``--fusers``):
 
 * ``bytes_per_update``: bytes a robot sent (every channel) per map update it published;
-  ``bytes_received_per_update``: bytes a robot received per teammate update;
+  ``bytes_received_per_update``: bytes a fusing robot received per teammate update;
 * ``global_alignments_per_update`` / ``trackings_per_update``: global alignments
   (searches) and trackings (ICP + verification of a known transform) a robot's merge
-  tree ran, per team map update; ``team_…``: the whole team's, per map update;
+  tree ran, per team map update; ``team_…``: the whole team's, per map update (n times
+  the per-robot figure: exact when every robot fuses, an estimate with ``--fusers``);
 * at start-up (``startup``): global alignments and trackings per robot to form the team;
 * the same after start-up (``steady``): from the end of start-up to convergence (the
   quiet-time refresh included), per map update published in that time;
