@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrgs.bench.scale import GatedRun, _sizes, tally
+from mrgs.bench.scale import GatedRun, _sizes, tally, work
 from mrgs.bench.scale_report import growth
 from mrgs.cli.main import main
 from mrgs.errors import ConfigError
@@ -53,6 +53,13 @@ def test_tally_sums_robot_counters() -> None:
     t = tally(sts)
     assert (t.updates, t.bytes_sent, t.bytes_received, t.alignments, t.trackings) == (
         3, 11, 5, 3, 7)
+
+
+def test_work_prefers_the_shared_alignment_counters() -> None:
+    st = RobotStatus(fusions_total=5, trackings_total=2)
+    assert work(st) == (5, 2)
+    st.alignments = {"global": 1, "tracked": 9, "received": 4}   # type: ignore[attr-defined]
+    assert work(st) == (1, 9)
 
 
 def test_sizes_and_growth() -> None:

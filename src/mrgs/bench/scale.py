@@ -71,6 +71,7 @@ class ScaleConfig:
     timeout: float = 900.0
     poll: float = 2.0
     fusers: int | None = None  # robots that fuse (the first ones); None: every robot
+    share_deadline: float | None = None  # the nodes' (0: no shared alignments); None: default
     out: Path = Path("/tmp/mrgs-scale")
 
 
@@ -85,12 +86,26 @@ class Tally:
     trackings: int
 
 
+def work(st: Any) -> tuple[int, int]:
+    """(global searches, trackings) one robot ran.
+
+    With shared alignments the status counts them in ``alignments`` (``global``: searches
+    run here; ``tracked``: every tracking, a teammate's alignment checked here included);
+    otherwise the merge tree's counters (``fusions_total``, ``trackings_total``).
+    """
+    counts = getattr(st, "alignments", None) or {}
+    if "global" in counts or "tracked" in counts:
+        return int(counts.get("global", 0)), int(counts.get("tracked", 0))
+    return st.fusions_total, st.trackings_total
+
+
 def tally(statuses: dict[str, Any]) -> Tally:
     """Sum the counters of :class:`~mrgs.status.RobotStatus` values."""
     sts = list(statuses.values())
+    done = [work(s) for s in sts]
     return Tally(sum(s.map_version or 0 for s in sts), sum(s.bytes_sent for s in sts),
-                 sum(s.bytes_received for s in sts), sum(s.fusions_total for s in sts),
-                 sum(s.trackings_total for s in sts))
+                 sum(s.bytes_received for s in sts), sum(w[0] for w in done),
+                 sum(w[1] for w in done))
 
 
 class GatedRun:
@@ -147,7 +162,7 @@ def _nodes(scans: Any, n: int, cfg: ScaleConfig, folder: Path, gate: threading.E
         mode = "distributed" if i < fusers else "mapper"
         nc = NodeConfig(robot_id=r.name, team="scale", key=key, mode=mode,
                         out=folder / r.name, speed=0.0, dam=DamPolicy.every_map(),
-                        write_interval=2.0)
+                        write_interval=2.0, **_sharing(cfg))
         first = float(r.scans.stamps[min(every, len(r.scans)) - 1])
         span = float(r.scans.stamps[-1]) - first
         src = GatedRun(ScansSource(r.scans, every, cfg.resolution, f"{r.name}/map"),
@@ -155,8 +170,21 @@ def _nodes(scans: Any, n: int, cfg: ScaleConfig, folder: Path, gate: threading.E
         nodes.append(RobotNode(nc, hub.connect(r.name), src))
     info = {"every": every, "scans_per_robot": min(len(r.scans) for r in runs),
             "resolution": cfg.resolution, "replay_s": cfg.replay_s, "maps": cfg.maps,
-            "fusers": fusers}
+            "fusers": fusers, "share_deadline": cfg.share_deadline}
     return nodes, info
+
+
+def _sharing(cfg: ScaleConfig) -> dict[str, Any]:
+    """The node option for shared alignments, if asked for (and the node has it)."""
+    from dataclasses import fields
+
+    from mrgs.node.config import NodeConfig
+
+    if cfg.share_deadline is None:
+        return {}
+    if "share_deadline" not in {f.name for f in fields(NodeConfig)}:
+        raise ConfigError("--share-deadline: this robot node has no shared alignments")
+    return {"share_deadline": cfg.share_deadline}
 
 
 def _formed(nodes: list[Any], statuses: dict[str, Any]) -> bool:
@@ -300,6 +328,9 @@ def register(sub: Any) -> None:
     p.add_argument("--replay-s", type=float, default=20.0,
                    help="wall seconds each robot's replay lasts (0: as fast as possible)")
     p.add_argument("--timeout", type=float, default=900.0, help="seconds per team")
+    p.add_argument("--share-deadline", type=float,
+                   help="the nodes' shared-alignment deadline in s (0: every robot searches "
+                        "itself; default: the node's)")
     p.add_argument("--fusers", type=int,
                    help="only the first K robots fuse, the others only map (default: all)")
     p.add_argument("--out", type=Path, default=Path("/tmp/mrgs-scale"),
@@ -326,7 +357,8 @@ def _run(args: argparse.Namespace) -> int:
 
     sizes = _sizes(args.robots)
     cfg = ScaleConfig(_path(args.log), args.maps, args.every, args.resolution, args.replay_s,
-                      args.timeout, out=args.out, fusers=args.fusers)
+                      args.timeout, out=args.out, fusers=args.fusers,
+                      share_deadline=args.share_deadline)
     console = Console(width=200)
     scans = _read(cfg.log)
     rows = {}
