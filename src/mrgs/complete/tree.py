@@ -222,6 +222,21 @@ class MergeTree:
         finally:
             self._pairs.track_growth = growth
 
+    def retry(self, robots: Iterable[str], pure: bool = False) -> int:
+        """Recompute the nodes above ``robots`` (pairs of theirs waited for a teammate's
+        shared alignment); memoised alignments are reused. ``pure``: with full alignments
+        only, as :meth:`refresh` (whose other nodes are kept)."""
+        again = set(robots)
+        self._cache = {k: v for k, v in self._cache.items()
+                       if not again.intersection(r for r, _ in k)}
+        growth = self._pairs.track_growth
+        if pure:
+            self._pairs.track_growth = 1.0
+        try:
+            return self._rebuild()
+        finally:
+            self._pairs.track_growth = growth
+
     def remove(self, robot: str) -> int:
         """Forget a robot's map (its last good transforms are kept for when it returns)."""
         self._leaves.pop(robot, None)

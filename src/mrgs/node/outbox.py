@@ -59,6 +59,12 @@ class Outbox:
         """A repair request on the control lane."""
         self._senders["ctrl"].send(f"{self.me}/req", data, CTRL_QOS)
 
+    def align(self, data: bytes) -> None:
+        """A shared alignment on the control lane (dropped before :meth:`start`)."""
+        lane = self._senders.get("ctrl")
+        if lane is not None:
+            lane.send(f"{self.me}/align", data, CTRL_QOS)
+
     def route(self, data: bytes) -> None:
         """A message the team maps produced: requests on ``req``, the rest on ``map``."""
         if peek_kind(data)[0] == Kind.REQUEST:

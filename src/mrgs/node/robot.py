@@ -41,10 +41,10 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
-from mrgs.complete.tree import MergeTree
 from mrgs.dam import MapDam
 from mrgs.errors import MrgsError
 from mrgs.geometry import Pose2
+from mrgs.node.alignments import AlignmentExchange
 from mrgs.node.book import StatusBook
 from mrgs.node.config import MODES, NodeConfig
 from mrgs.node.fused import FusionListener, FusionOutlet
@@ -113,9 +113,16 @@ class RobotNode:
         #: keeping its state, and ``mrgs robot`` reports it and exits 1.
         self.source_error: MrgsError | None = None
         self._handles: list[Handle] = []
-        self.worker = fusion_worker(cfg, self._on_fusion) if cfg.fuses else None
+        self.worker: FusionWorker | None = None
+        #: Global searches shared with the team (:mod:`mrgs.node.alignments`), if fusing.
+        self.alignments: AlignmentExchange | None = None
+        if cfg.fuses:
+            self.worker, self.alignments = fusion_worker(cfg, self._on_fusion)
         self.stream = MapStream(cfg, self.endpoint, self.transport, self.ingress, self.book,
                                 None if self.worker is None else self.worker.submit)
+        if self.alignments is not None:   # global searches shared with the team
+            self.alignments.connect(self.stream.send_alignment, self.team.rejected.count)
+            self.stream.on_alignment = self.alignments.received
         self.outlet = FusionOutlet(cfg.robot_id, self.stream, self.book, self.writer)
         self.reporter = StatusReporter(cfg, self.endpoint, self.transport, self.stream,
                                        self.book, self.ingress, self.worker,
@@ -213,7 +220,7 @@ class RobotNode:
             self._handles.append(t.subscribe(f"{p}/*/req", self._on_sample))
         if self.fuses:
             self._handles += [t.subscribe(f"{p}/*/{c}", self._on_sample)
-                              for c in ("map", "pose", "digest")]
+                              for c in ("map", "pose", "digest", "align")]
         if self.publisher is not None:
             self._handles.append(t.declare_queryable(f"{self.stream.me}/map/**",
                                                      self.stream.on_query))
@@ -280,6 +287,8 @@ class RobotNode:
             self.book.liveliness(robot, ev.kind == "join")
             if ev.kind == "join":
                 self.stream.want(robot)
+            elif self.alignments is not None:
+                self.alignments.left(robot)
         elif ev.kind == "done":
             self.stream.own.flush()
             self._source_done = True
@@ -299,18 +308,14 @@ class RobotNode:
         self.reporter.report()
 
 
-def fusion_worker(cfg: NodeConfig, on_result: Callable[[FusionResult], None]) -> FusionWorker:
+def fusion_worker(cfg: NodeConfig, on_result: Callable[[FusionResult], None]
+                  ) -> tuple[FusionWorker, AlignmentExchange]:
     """The merge tree of a fusing robot on its own thread (``cfg``: method, reference,
-    growth tracking, the acceptance a kept alignment needs)."""
-    from mrgs.fusion import FusionConfig, align
-    from mrgs.fusion.track import track
+    growth tracking, the acceptance a kept alignment needs, sharing), and the exchange
+    of its global searches with the team (:mod:`mrgs.node.sharing`)."""
+    from mrgs.node.sharing import merge_tree
 
     ref = cfg.reference if cfg.reference else (
         cfg.robot_id if cfg.mode == "distributed" else None)
-    lenient = FusionConfig(min_acceptance=cfg.keep_acceptance)
-    tree = MergeTree(
-        lambda a, b: align(a, b, method=cfg.method),
-        track_growth=cfg.track_growth, tracker=track,
-        keeper=lambda a, b, t: track(a, b, t, lenient),
-    )
-    return FusionWorker(tree, ref, on_result)
+    tree, exchange = merge_tree(cfg)
+    return FusionWorker(tree, ref, on_result, rounds=exchange), exchange
