@@ -62,6 +62,17 @@ def test_work_prefers_the_shared_alignment_counters() -> None:
     assert work(st) == (1, 9)
 
 
+def test_fusers_need_every_robot_to_search_itself(tmp_path: Path) -> None:
+    from mrgs.bench.scale import ScaleConfig, _nodes
+    from mrgs.io.carmen import Scans
+
+    scans = Scans(np.arange(4.0), np.zeros((4, 3)), np.zeros((4, 3)), np.ones((4, 2)),
+                  np.zeros((4, 2)), np.full(4, 80.0))
+    cfg = ScaleConfig(tmp_path / "log", fusers=1, share_deadline=8.0)
+    with pytest.raises(ConfigError, match="--share-deadline 0"):
+        _nodes(scans, 2, cfg, tmp_path, threading.Event(), threading.Event())
+
+
 def test_sizes_and_growth() -> None:
     assert _sizes("8,16") == [8, 16]
     for bad in ("", "1", "8,x"):

@@ -158,6 +158,9 @@ def _nodes(scans: Any, n: int, cfg: ScaleConfig, folder: Path, gate: threading.E
     hub, key = MemoryHub(), secrets.token_bytes(32)
     nodes = []
     fusers = n if cfg.fusers is None else min(n, cfg.fusers)
+    if fusers < n and _shares(cfg):
+        raise ConfigError("--fusers measures one robot's own work: use it with "
+                          "--share-deadline 0 (shared alignments divide work across fusers)")
     for i, r in enumerate(runs):
         mode = "distributed" if i < fusers else "mapper"
         nc = NodeConfig(robot_id=r.name, team="scale", key=key, mode=mode,
@@ -185,6 +188,15 @@ def _sharing(cfg: ScaleConfig) -> dict[str, Any]:
     if "share_deadline" not in {f.name for f in fields(NodeConfig)}:
         raise ConfigError("--share-deadline: this robot node has no shared alignments")
     return {"share_deadline": cfg.share_deadline}
+
+
+def _shares(cfg: ScaleConfig) -> bool:
+    """Whether the nodes will share alignments."""
+    from mrgs.node.config import NodeConfig
+
+    default = getattr(NodeConfig("x", "t", b"k"), "share_deadline", 0.0)
+    deadline = default if cfg.share_deadline is None else cfg.share_deadline
+    return bool(deadline and deadline > 0)
 
 
 def _formed(nodes: list[Any], statuses: dict[str, Any]) -> bool:
@@ -332,7 +344,8 @@ def register(sub: Any) -> None:
                    help="the nodes' shared-alignment deadline in s (0: every robot searches "
                         "itself; default: the node's)")
     p.add_argument("--fusers", type=int,
-                   help="only the first K robots fuse, the others only map (default: all)")
+                   help="only the first K robots fuse, the others only map (default: all; "
+                        "needs --share-deadline 0)")
     p.add_argument("--out", type=Path, default=Path("/tmp/mrgs-scale"),
                    help="robots' output folders")
     p.add_argument("--json", type=Path, help="write the results as JSON")
