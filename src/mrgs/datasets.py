@@ -9,12 +9,13 @@ relative to the current directory and to the source checkout.
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 
 from mrgs.errors import ConfigError
 
-__all__ = ["bundled", "bundled_dir", "shared_data_dir"]
+__all__ = ["bundled", "bundled_dir", "named_log", "shared_data_dir"]
 
 _ENV = "MRGS_DATA"
 
@@ -55,3 +56,20 @@ def shared_data_dir() -> Path | None:
         if c.is_dir():
             return c.resolve()
     return None
+
+
+def named_log(name: str, logs: Mapping[str, str]) -> Path:
+    """A log by its short name (``logs``: name -> path under the shared data) or a path.
+
+    Raises:
+        ConfigError: The shared data folder is needed and absent, or no such file.
+    """
+    if name in logs:
+        root = shared_data_dir()
+        if root is None:
+            raise ConfigError("the shared data folder is needed (set MRGS_DATA)")
+        return root / logs[name]
+    p = Path(name)
+    if not p.exists():
+        raise ConfigError(f"no such log {name!r}: use one of {sorted(logs)} or a path")
+    return p

@@ -312,17 +312,9 @@ def run_team(scans: Any, n: int, cfg: ScaleConfig) -> dict[str, Any]:
 
 
 def _path(name: str) -> Path:
-    from mrgs.datasets import shared_data_dir
+    from mrgs.datasets import named_log
 
-    if name in LOGS:
-        root = shared_data_dir()
-        if root is None:
-            raise ConfigError("the shared data folder is needed (set MRGS_DATA)")
-        return root / LOGS[name]
-    p = Path(name)
-    if not p.exists():
-        raise ConfigError(f"no such log {name!r}: use one of {sorted(LOGS)} or a path")
-    return p
+    return named_log(name, LOGS)
 
 
 def register(sub: Any) -> None:

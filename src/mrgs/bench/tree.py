@@ -18,8 +18,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from mrgs.errors import ConfigError
-
 __all__ = ["LOGS", "register", "run_team"]
 
 #: Corrected logs of the shared collection used by default (name -> relative path).
@@ -49,17 +47,9 @@ def register(sub: Any) -> None:
 
 
 def _path(name: str) -> Path:
-    from mrgs.datasets import shared_data_dir
+    from mrgs.datasets import named_log
 
-    if name in LOGS:
-        root = shared_data_dir()
-        if root is None:
-            raise ConfigError("the shared data folder is needed (set MRGS_DATA)")
-        return root / LOGS[name]
-    p = Path(name)
-    if not p.exists():
-        raise ConfigError(f"no such log {name!r}: use one of {sorted(LOGS)} or a path")
-    return p
+    return named_log(name, LOGS)
 
 
 def run_team(log: Path, n: int, seed: int = 0, resolution: float = 0.1) -> dict[str, Any]:

@@ -16,6 +16,7 @@ import threading
 from typing import Any
 
 from mrgs.errors import TransportError
+from mrgs.transport import base
 from mrgs.transport.base import (
     Congestion,
     Declaration,
@@ -24,9 +25,6 @@ from mrgs.transport.base import (
     Query,
     Queryable,
     Reply,
-    Sample,
-    Subscriber,
-    Token,
     Transport,
 )
 from mrgs.transport.zenoh_config import ZenohOptions, build_config
@@ -138,16 +136,16 @@ class ZenohTransport(Transport):
 
     def _entity(self, decl: Declaration) -> Any:
         s = self._session
-        if isinstance(decl, Subscriber):
+        if isinstance(decl, base.Subscriber):
             callback = decl.callback
 
             def on_sample(sample: Any) -> None:
-                callback(Sample(str(sample.key_expr), sample.payload.to_bytes()))
+                callback(base.Sample(str(sample.key_expr), sample.payload.to_bytes()))
 
             return s.declare_subscriber(decl.key_expr, on_sample)
         if isinstance(decl, Queryable):
             return s.declare_queryable(decl.key_expr, _on_query(decl), complete=False)
-        if isinstance(decl, Token):
+        if isinstance(decl, base.Token):
             return s.liveliness().declare_token(decl.key)
         put_kind = self._z.SampleKind.PUT
         watch = decl

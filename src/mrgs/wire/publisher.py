@@ -21,6 +21,7 @@ from mrgs.errors import ConfigError
 from mrgs.geometry import Pose2
 from mrgs.grid import CellArray, OccupancyGrid
 from mrgs.lattice import cell_shift
+from mrgs.wire import message as wm
 from mrgs.wire.delta import (
     changed_tiles,
     diff_tiles,
@@ -32,13 +33,8 @@ from mrgs.wire.endpoint import Endpoint
 from mrgs.wire.message import (
     Delta,
     DeltaMode,
-    Digest,
     GridInfo,
     Keyframe,
-    Message,
-    PoseUpdate,
-    Request,
-    RequestMode,
     compress,
     map_hash,
 )
@@ -261,7 +257,7 @@ class MapPublisher:
     def pose_message(self, pose: Pose2, stamp: float) -> bytes:
         """A pose message (map to base_link at ``stamp``)."""
         self.pose = pose
-        return self.endpoint.seal(self._s.version, stamp, PoseUpdate(pose))
+        return self.endpoint.seal(self._s.version, stamp, wm.PoseUpdate(pose))
 
     def tick(self, now: float) -> list[bytes]:
         """A digest when nothing was sent for ``digest_interval`` seconds."""
@@ -287,13 +283,13 @@ class MapPublisher:
         nb = 0 if summary else self.config.hash_bytes
         hashes = (tile_digest(cur.info, cur.cells, nb) if nb
                   else np.zeros(0, np.uint64))
-        body = Digest(cur.info, cur.hash, nb, hashes)
+        body = wm.Digest(cur.info, cur.hash, nb, hashes)
         s.last_sent = now
         return self.endpoint.seal(s.version, now, body)
 
     # ------------------------------------------------------------------ requests
 
-    def handle(self, msg: Message, now: float) -> list[bytes]:
+    def handle(self, msg: wm.Message, now: float) -> list[bytes]:
         """Answer a teammate's request addressed to this robot (other messages: nothing).
 
         A request from a robot holding a version still in the history (checked by
@@ -304,7 +300,7 @@ class MapPublisher:
         """
         req = msg.body
         s = self._s
-        if not isinstance(req, Request) or req.target != self.endpoint.robot_id:
+        if not isinstance(req, wm.Request) or req.target != self.endpoint.robot_id:
             return []
         cur = s.history.get(s.version)
         if cur is None:
@@ -318,11 +314,11 @@ class MapPublisher:
         body: Keyframe | Delta
         base = s.history.get(req.have)
         same_epoch = req.target_epoch == self.endpoint.epoch
-        if req.mode == RequestMode.KEYFRAME or req.have == 0:
+        if req.mode == wm.RequestMode.KEYFRAME or req.have == 0:
             body = self._keyframe(cur)
         elif base is not None and base.hash == req.have_hash:
             body = self._smaller(self._delta(req.have, base, cur), cur)
-        elif same_epoch and req.mode == RequestMode.TILES and req.digest_version in s.history:
+        elif same_epoch and req.mode == wm.RequestMode.TILES and req.digest_version in s.history:
             seen = s.history[req.digest_version]
             mask = mask_of(cur.info, req.tiles)
             if seen is not cur:
