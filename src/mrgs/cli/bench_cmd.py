@@ -30,6 +30,7 @@ BENCHES: dict[str, str] = {
     "tree": "merge tree on real robot teams split from logs, against ground truth",
     "arena": "the seed's MRL arena experiment: 3 SLAMs, 2 robots, ground-truth layout",
     "startup": "wall time of mrgs --help and mrgs align --help (the CLI's import cost)",
+    "align": "mrgs align time in process and through the CLI, side by side",
     "scale": "8 to 64 robot nodes in one process over the in-memory hub: cost per map "
              "update against n",
 }

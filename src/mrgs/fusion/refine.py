@@ -17,15 +17,19 @@ __all__ = ["icp", "kabsch", "sample_points"]
 
 
 def kabsch(src: FloatArray, dst: FloatArray) -> FloatArray:
-    """Least-squares rigid 3x3 matrix mapping ``src`` points onto ``dst`` points."""
-    cs, cd = src.mean(axis=0), dst.mean(axis=0)
-    h = (src - cs).T @ (dst - cd)
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
-    r = vt.T @ np.diag([1.0, d]) @ u.T
-    m = np.eye(3)
-    m[:2, :2] = r
-    m[:2, 2] = cd - r @ cs
+    """Least-squares rigid 3x3 matrix mapping ``src`` points onto ``dst`` points.
+
+    In 2-D the SVD solution has a closed form: with the cross-covariance
+    ``H = Σ (s - s̄)(d - d̄)ᵀ``, the optimal rotation angle is
+    ``atan2(H_xy - H_yx, H_xx + H_yy)`` (a proper rotation, never a reflection).
+    """
+    n = src.shape[0]
+    cs, cd = src.sum(axis=0) / n, dst.sum(axis=0) / n
+    h = src.T @ dst - n * np.outer(cs, cd)
+    th = np.arctan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
+    c, s = np.cos(th), np.sin(th)
+    m = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    m[:2, 2] = cd - m[:2, :2] @ cs
     return m
 
 
@@ -120,7 +124,7 @@ def point_to_line(a: MapView, a_normals: FloatArray, b_points: FloatArray,
             break
         q = moved[ok]
         n = a_normals[idx[ok]]
-        weak = float(np.linalg.eigvalsh(n.T @ n)[0])
+        weak = _smallest_eigenvalue(n)
         r = np.einsum("ij,ij->i", n, q - a.points[idx[ok]])
         c = q.mean(axis=0)
         d = q - c
@@ -135,3 +139,11 @@ def point_to_line(a: MapView, a_normals: FloatArray, b_points: FloatArray,
         if abs(dx[2]) < 1e-6 and float(np.hypot(dx[0], dx[1])) < 1e-5:
             break
     return m, weak
+
+
+def _smallest_eigenvalue(n: FloatArray) -> float:
+    """Smallest eigenvalue of the symmetric 2x2 ``nᵀ n`` (closed form)."""
+    a = float(n[:, 0] @ n[:, 0])
+    c = float(n[:, 1] @ n[:, 1])
+    b = float(n[:, 0] @ n[:, 1])
+    return 0.5 * (a + c) - float(np.hypot(0.5 * (a - c), b))
