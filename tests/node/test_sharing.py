@@ -104,7 +104,8 @@ def run_team(out: Path, deadline: float, forged: bool) -> list[RobotNode]:
             forger.start()
         def done() -> bool:
             return convergence({n.cfg.robot_id: n.status() for n in nodes}, plans)[0]
-        assert wait_for(done, 300), [n.status().complete for n in nodes]
+        assert wait_for(done, 300), (deadline, [n.status().complete for n in nodes],
+                                     [n.status().alignments for n in nodes])
         stop.set()
         if forged:
             forger.join(5)

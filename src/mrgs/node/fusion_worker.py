@@ -46,6 +46,9 @@ class Rounds(Protocol):
     def waiting_robots(self) -> frozenset[str]: ...
     def next_deadline(self) -> float | None: ...
 
+    @property
+    def deadline(self) -> float: ...
+
 
 class FusionWorker:
     """Runs :class:`MergeTree` updates on a background thread.
@@ -144,7 +147,9 @@ class FusionWorker:
             if self._poked:
                 return "retry", 0.0
             due = self._rounds.next_deadline()
-            return "retry", None if due is None else max(0.0, due - time.monotonic())
+            if due is None:  # the pair's result came between rounds: never wait forever
+                return "retry", self._rounds.deadline
+            return "retry", max(0.0, due - time.monotonic())
         if self._tree.tracked and self._refresh_after > 0:
             return "refresh", self._refresh_after
         return None, None
