@@ -38,11 +38,8 @@ def _rooms(seed: int, thick: int, size: int = 120) -> OccupancyGrid:
 
 
 def _dilate(grid: OccupancyGrid, k: int) -> OccupancyGrid:
-    occ = (grid.data >= 65).astype(np.uint8)
-    grown = cv2.dilate(occ, np.ones((2 * k + 1, 2 * k + 1), np.uint8)).astype(bool)
-    out = grid.data.copy()
-    out[grown & (grid.data >= 0)] = OCCUPIED
-    return grid.with_data(out)
+    """The benchmark's own wall dilation by ``k`` cells (deterministic)."""
+    return perturb(grid, f"dilate-{k}", np.random.default_rng(0))
 
 
 @settings(max_examples=25, deadline=None)

@@ -65,15 +65,21 @@ class Site:
                                                   multicast_scouting=False))
                       for _ in range(2)]
         self.got: list[list[str]] = [[] for _ in self.peers]
-        self._lock = threading.Lock()
+        self._arrived = threading.Condition()
         for i, p in enumerate(self.peers):
             p.subscribe("site/**", self._on(i))
 
     def _on(self, i: int) -> Callable[[Sample], None]:
         def on(sample: Sample) -> None:
-            with self._lock:
+            with self._arrived:
                 self.got[i].append(sample.key)
+                self._arrived.notify_all()
         return on
+
+    def wait_key(self, key: str, timeout: float) -> bool:
+        """Whether both peers have received ``key`` within ``timeout`` seconds."""
+        with self._arrived:
+            return self._arrived.wait_for(lambda: all(key in g for g in self.got), timeout)
 
     def close(self) -> None:
         for p in self.peers:
@@ -108,8 +114,7 @@ def test_sites_talk_through_their_routers_and_peers_of_a_site_directly(
 
     def delivered() -> bool:
         a.peers[0].publish("site/a/0", b"x" * 3000)
-        time.sleep(0.2)
-        return all("site/a/0" in got for got in (*a.got, *b.got))
+        return a.wait_key("site/a/0", 0.2) and b.wait_key("site/a/0", 0.2)
 
     assert wait(delivered)
     snap = rb.snapshot()
