@@ -8,7 +8,6 @@ from functools import cached_property
 import cv2
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial import cKDTree
 
 from mrgs.fusion.verify import FREE, walls
 from mrgs.geometry import FloatArray
@@ -83,17 +82,15 @@ class MapView:
         return out
 
     @cached_property
-    def tree(self) -> cKDTree:
-        """KD-tree over :attr:`points`."""
-        return cKDTree(self.points)
-
-    @cached_property
-    def _nearest_label(self) -> npt.NDArray[np.int32]:
-        """Per cell, 1 + the index in :attr:`points` of the nearest occupied cell."""
+    def _nearest_index(self) -> npt.NDArray[np.int64]:
+        """Per cell (flattened), the index in :attr:`points` of the nearest occupied cell,
+        or -1 on unknown cells."""
         _, labels = cv2.distanceTransformWithLabels(
             (~self.occupied).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_5,
             labelType=cv2.DIST_LABEL_PIXEL)
-        return np.asarray(labels, np.int32)
+        out = np.asarray(labels, np.int64) - 1
+        out[self.grid.data < 0] = -1
+        return out.ravel()
 
     def nearest(self, points: FloatArray, gate: float) -> tuple[FloatArray, npt.NDArray[np.int64]]:
         """Nearest occupied point of each local point, by the cell it falls in.
@@ -108,17 +105,17 @@ class MapView:
         Returns:
             ``(distance, index into points)``.
         """
-        res = self.grid.resolution
         h, w = self.grid.shape
-        cells = np.floor(points / res).astype(np.int64)
-        ok = (cells[:, 0] >= 0) & (cells[:, 0] < w) & (cells[:, 1] >= 0) & (cells[:, 1] < h)
-        ok[ok] = self.grid.data[cells[ok, 1], cells[ok, 0]] >= 0
-        idx = np.zeros(points.shape[0], np.int64)
-        idx[ok] = self._nearest_label[cells[ok, 1], cells[ok, 0]].astype(np.int64) - 1
-        dist = np.full(points.shape[0], np.inf)
-        near = self.points[idx[ok]]
-        dist[ok] = np.hypot(*(points[ok] - near).T)
-        dist[dist > gate] = np.inf
+        cells = np.floor(points / self.grid.resolution).astype(np.int64)
+        cx, cy = cells[:, 0], cells[:, 1]
+        inside = (cx >= 0) & (cx < w) & (cy >= 0) & (cy < h)
+        idx = np.full(points.shape[0], -1, np.int64)
+        idx[inside] = self._nearest_index[cy[inside] * w + cx[inside]]
+        ok = idx >= 0
+        idx[~ok] = 0
+        diff = points - self.points[idx]
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        dist[~ok | (dist > gate)] = np.inf
         return dist, idx
 
     def coarse(self, factor: int) -> tuple[BoolArray, BoolArray]:

@@ -8,12 +8,14 @@ sub-degree accuracy from many cells.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
+import numpy.typing as npt
 
 from mrgs.fusion.prepare import MapView
 from mrgs.geometry import FloatArray
 
-__all__ = ["icp", "kabsch", "sample_points"]
+__all__ = ["icp", "kabsch", "normals", "point_to_line", "sample_points"]
 
 
 def kabsch(src: FloatArray, dst: FloatArray) -> FloatArray:
@@ -81,21 +83,33 @@ def icp(a: MapView, b_points: FloatArray, initial: FloatArray, gate: float,
     return m, paired
 
 
-def normals(view: MapView, k: int = 8) -> FloatArray:
-    """``(N, 2)`` unit normals of the view's occupied points (PCA of ``k`` neighbours).
+def normals(view: MapView, radius: int = 2) -> FloatArray:
+    """``(N, 2)`` unit normals of the view's occupied points (PCA of their neighbourhood).
 
-    The normal is the eigenvector of the smallest eigenvalue of the neighbours'
-    covariance: across the wall the points are spread least.
+    The second moments of the occupied cells in each point's ``(2r+1)²`` window come
+    from six small correlations of the occupancy image (no neighbour search); the
+    normal is perpendicular to the covariance's major axis
+    (``φ = ½ atan2(2 c_xy, c_xx − c_yy)``): across the wall the cells are spread least.
     """
-    pts = view.points
-    if pts.shape[0] < k:
-        return np.tile([1.0, 0.0], (pts.shape[0], 1))
-    _, idx = view.tree.query(pts, k=k)
-    nb = pts[idx] - pts[idx].mean(axis=1, keepdims=True)
-    cov = np.einsum("nki,nkj->nij", nb, nb)
-    _, vecs = np.linalg.eigh(cov)
-    out: FloatArray = vecs[:, :, 0]
-    return out
+    rows, cols = np.nonzero(view.occupied)
+    if rows.size == 0:
+        return np.zeros((0, 2))
+    occ = view.occupied.astype(np.float32)
+    r = np.arange(-radius, radius + 1, dtype=np.float32)
+    dx = np.tile(r, (r.size, 1))
+    dy = np.ascontiguousarray(dx.T)
+
+    def window_sum(kernel: npt.NDArray[np.float32]) -> FloatArray:
+        out = cv2.filter2D(occ, cv2.CV_32F, kernel, borderType=cv2.BORDER_CONSTANT)
+        return np.asarray(out[rows, cols], np.float64)
+
+    s0 = window_sum(np.ones_like(dx))
+    mx, my = window_sum(dx) / s0, window_sum(dy) / s0
+    cxx = window_sum(dx * dx) / s0 - mx * mx
+    cyy = window_sum(dy * dy) / s0 - my * my
+    cxy = window_sum(dx * dy) / s0 - mx * my
+    phi = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)
+    return np.column_stack((-np.sin(phi), np.cos(phi)))
 
 
 def point_to_line(a: MapView, a_normals: FloatArray, b_points: FloatArray,

@@ -8,7 +8,8 @@ correlation). The score of a shift ``s`` is
 
 with ``Â_occ`` A's occupied image dilated by one cell: walls on walls count, walls
 on the other map's free space count against. All three sums are computed at once
-by the correlation theorem, so a rotation costs two forward FFTs and one inverse.
+by the correlation theorem (OpenCV's real DFT), so a rotation costs two forward FFTs
+and one inverse.
 
 A second ranking adds free-on-free agreement, ``C(s) + v Σ_u A_free(u) B_free(u − s)``
 (``v`` = :data:`FREE_WEIGHT`; one more inverse FFT). Wall correlation alone favours
@@ -26,7 +27,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 import numpy.typing as npt
-from scipy import fft as sfft
 
 from mrgs.fusion.prepare import MapView
 from mrgs.geometry import FloatArray
@@ -37,6 +37,38 @@ __all__ = ["FREE_WEIGHT", "TranslationSearch"]
 FREE_WEIGHT = 0.25
 
 F32 = npt.NDArray[np.float32]
+
+
+def _spectrum(img: F32, shape: tuple[int, int]) -> F32:
+    """Real 2-D DFT of ``img`` zero-padded to ``shape`` (OpenCV's packed CCS layout)."""
+    padded = np.zeros(shape, np.float32)
+    padded[: img.shape[0], : img.shape[1]] = img
+    return np.asarray(cv2.dft(padded), np.float32)
+
+
+def _inverse(spec: F32) -> F32:
+    """Real inverse of a packed spectrum (scaled)."""
+    flags = cv2.DFT_INVERSE | cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE
+    return np.asarray(cv2.dft(spec, flags=flags), np.float32)
+
+
+def _times_conj(a: F32, b: F32) -> F32:
+    """``a · conj(b)`` of two packed spectra (correlation, not convolution)."""
+    return np.asarray(cv2.mulSpectrums(a, b, 0, conjB=True), np.float32)
+
+
+def fast_len(n: int) -> int:
+    """Smallest 5-smooth integer (``2^a 3^b 5^c``) ``>= n``: a fast FFT length."""
+    best = 1 << max(n - 1, 0).bit_length()
+    p5 = 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            q = p35 << max(0, math.ceil(math.log2(n / p35)))
+            best = min(best, q)
+            p35 *= 3
+        p5 *= 5
+    return best
 
 
 @dataclass(frozen=True)
@@ -88,13 +120,12 @@ class TranslationSearch:
         self.side = math.ceil(math.hypot(hb, wb)) + 2
         ha, wa = occ_a.shape
         self.a_shape = (ha, wa)
-        self.shape = (sfft.next_fast_len(ha + self.side - 1, real=True),
-                      sfft.next_fast_len(wa + self.side - 1, real=True))
+        self.shape = (fast_len(ha + self.side - 1), fast_len(wa + self.side - 1))
         a_occ = occ_a.astype(np.float32)
         a_dil = cv2.dilate(a_occ, np.ones((3, 3), np.uint8))
-        fa_dil = sfft.rfft2(a_dil, self.shape)
-        fa_free = sfft.rfft2(free_a.astype(np.float32), self.shape)
-        fa_occ = sfft.rfft2(a_occ, self.shape)
+        fa_dil = _spectrum(a_dil, self.shape)
+        fa_free = _spectrum(free_a.astype(np.float32), self.shape)
+        fa_occ = _spectrum(a_occ, self.shape)
         self.g1 = fa_dil - self.w * fa_free
         self.g2 = self.w * fa_occ
         self.g3 = FREE_WEIGHT * fa_free
@@ -127,10 +158,10 @@ class TranslationSearch:
         size = (self.side, self.side)
         rb_occ = cv2.warpAffine(self.b_occ, m[:2], size, flags=cv2.INTER_LINEAR)
         rb_free = cv2.warpAffine(self.b_free, m[:2], size, flags=cv2.INTER_LINEAR)
-        fb_occ = sfft.rfft2(rb_occ, self.shape)
-        fb_free = sfft.rfft2(rb_free, self.shape)
-        walls = sfft.irfft2(self.g1 * np.conj(fb_occ) - self.g2 * np.conj(fb_free), self.shape)
-        free = sfft.irfft2(self.g3 * np.conj(fb_free), self.shape)
+        fb_occ = _spectrum(rb_occ, self.shape)
+        fb_free = _spectrum(rb_free, self.shape)
+        walls = _inverse(_times_conj(self.g1, fb_occ) - _times_conj(self.g2, fb_free))
+        free = _inverse(_times_conj(self.g3, fb_free))
         hf, wf = self.shape
         ha, wa = self.a_shape
         keep = _peaks(walls, self.valid, radius, k)
