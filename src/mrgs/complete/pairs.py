@@ -7,6 +7,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import cast
 
+from mrgs.complete.join_check import contradiction
 from mrgs.complete.types import (
     Aligner,
     AlignmentLike,
@@ -172,6 +173,11 @@ class PairFuser:
                 res.reason, "align-members"))
             if res.accepted:
                 t = a.members[ra] @ res.transform @ b.members[rb].inverse()
+                why = contradiction(self.leaves, a, b, t, (ra, rb))
+                if why:
+                    self.stats.record(FusionDecision(
+                        (ra,), (rb,), False, res.acceptance, res.overlap, why, "join-check"))
+                    continue
                 self._remember(a, b, t)
                 return t
         return None

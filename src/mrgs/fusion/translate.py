@@ -39,7 +39,7 @@ FREE_WEIGHT = 0.25
 F32 = npt.NDArray[np.float32]
 
 
-def _spectrum(img: F32, shape: tuple[int, int]) -> F32:
+def _spectrum(img: np.ndarray, shape: tuple[int, int]) -> F32:
     """Real 2-D DFT of ``img`` zero-padded to ``shape`` (OpenCV's packed CCS layout)."""
     padded = np.zeros(shape, np.float32)
     padded[: img.shape[0], : img.shape[1]] = img
@@ -83,7 +83,7 @@ class Shift:
 _LOWEST = np.float32(np.finfo(np.float32).min)
 
 
-def _peaks(score: FloatArray, valid: npt.NDArray[np.bool_], radius: int, k: int,
+def _peaks(score: npt.NDArray[np.floating], valid: npt.NDArray[np.bool_], radius: int, k: int,
            ) -> npt.NDArray[np.intp]:
     """Flat indices of the ``k`` highest local maxima of ``score`` over ``valid`` shifts.
 

@@ -58,7 +58,7 @@ class FusionConfig:
     min_acceptance: float = 0.85
     track_hysteresis: float = 0.005
     min_overlap: float = 0.10
-    min_margin: float = 0.5
+    min_margin: float = 0.4
     min_wall_length: float = 6.0
     min_consistency: float = 0.65
     min_evidence: float = 5.0

@@ -1,0 +1,66 @@
+"""Whether a join of two components by one member pair is contradicted by the others.
+
+When two components' mosaics do not verify against each other, the merge tree joins
+them through one accepted alignment of a member pair (:meth:`PairFuser._fuse_members`).
+That single pair is then the only evidence for the whole join: in a symmetric building
+(the ACES loop) a pair's 180° twin placement can carry more wall evidence than the true
+one and pass verification on its own. Every *other* cross pair of members is then
+placed by the composed transform, and their maps are independent evidence: under a
+wrong join they land walls on each other's free space (on ACES, 24-70 m of conflicting
+wall per pair), under the right one they agree or barely overlap. The join is
+contradicted when, summed over the other pairs, the conflicting wall reaches the
+aligner's own net-evidence floor and the consistency falls below its floor
+(:class:`mrgs.fusion.FusionConfig`: ``min_evidence``, ``min_consistency``): the same
+test a single pair must pass, applied to the evidence the pair did not see.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from mrgs.complete.types import Component, Leaf
+from mrgs.fusion.types import FusionConfig
+from mrgs.fusion.verify import placement_stats
+from mrgs.geometry import Pose2
+
+__all__ = ["contradiction"]
+
+#: Most cross pairs scored per join (largest maps first).
+MAX_PAIRS = 64
+
+
+def contradiction(leaves: Mapping[str, Leaf], a: Component, b: Component, t: Pose2,
+                  used: tuple[str, str], config: FusionConfig | None = None) -> str:
+    """Why the other member pairs contradict joining b into a by ``t``, or ``""``.
+
+    Args:
+        leaves: The tree's leaves (each member's own map).
+        a: The first component.
+        b: The second component.
+        t: b's frame into a's frame.
+        used: The member pair ``(ra, rb)`` whose alignment gave ``t``.
+        config: The floors (defaults to :class:`FusionConfig()`).
+    """
+    cfg = config if config is not None else FusionConfig()
+
+    def size(r: str) -> int:
+        return leaves[r].known
+
+    pairs = sorted(((ra, rb) for ra in a.members for rb in b.members if (ra, rb) != used),
+                   key=lambda p: (-size(p[0]) - size(p[1]), p))[:MAX_PAIRS]
+    matched = conflicts = 0.0
+    for ra, rb in pairs:
+        la, lb = leaves[ra], leaves[rb]
+        rel = a.members[ra].inverse() @ t @ b.members[rb]
+        s = placement_stats(la.grid, lb.grid, rel)
+        cell = max(la.grid.resolution, lb.grid.resolution)
+        matched += s.matched * cell
+        conflicts += s.conflicts * cell
+    if not pairs or conflicts < cfg.min_evidence:
+        return ""
+    consistency = matched / (matched + conflicts)
+    if consistency >= cfg.min_consistency:
+        return ""
+    return (f"join by {used[0]}-{used[1]} contradicted by the other members: "
+            f"{conflicts:.1f} m of wall on free space, consistency {consistency:.2f} "
+            f"< {cfg.min_consistency:g}")

@@ -1,0 +1,81 @@
+"""A join of two components by one member pair, checked against the other member pairs."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mrgs.complete.join_check import contradiction
+from mrgs.complete.tree import MergeTree
+from mrgs.complete.types import Component, Leaf
+from mrgs.geometry import Pose2
+from mrgs.grid import OccupancyGrid
+
+from .test_tree import FakeAlignment, Oracle, always_ok, make_team, world  # noqa: F401
+
+
+def _leaves(maps: dict[str, OccupancyGrid]) -> dict[str, Leaf]:
+    return {r: Leaf(g, 1) for r, g in maps.items()}
+
+
+def _component(members: list[str], truth: dict[str, Pose2],
+               maps: dict[str, OccupancyGrid]) -> Component:
+    ref = members[0]
+    return Component(f"{ref}/map", {r: truth[ref].inverse() @ truth[r] for r in members},
+                     maps[ref])
+
+
+def _flip(g: OccupancyGrid, frame: Pose2 | None = None) -> Pose2:
+    """180° about the centre of ``g`` (placed in some frame by ``frame``)."""
+    half = Pose2(g.width * g.resolution / 2, g.height * g.resolution / 2)
+    c = (frame if frame is not None else Pose2()) @ g.origin @ half
+    return Pose2(c.x, c.y) @ Pose2(0.0, 0.0, math.pi) @ Pose2(-c.x, -c.y)
+
+
+def test_the_right_join_passes_and_a_flipped_one_is_contradicted(
+        world: OccupancyGrid) -> None:  # noqa: F811
+    maps, truth = make_team(world, 4)
+    leaves = _leaves(maps)
+    a, b = _component(["r0", "r1"], truth, maps), _component(["r2", "r3"], truth, maps)
+    right = truth["r0"].inverse() @ truth["r2"]
+    assert contradiction(leaves, a, b, right, ("r0", "r2")) == ""
+    # The pair (r1, r3) "aligned" 180° off about r3's map centre: the other pairs see it.
+    wrong = right @ _flip(maps["r3"], b.members["r3"])
+    why = contradiction(leaves, a, b, wrong, ("r1", "r3"))
+    assert why.startswith("join by r1-r3 contradicted by the other members"), why
+
+
+def test_a_lone_pair_has_nothing_to_contradict_it(world: OccupancyGrid) -> None:  # noqa: F811
+    maps, truth = make_team(world, 2)
+    leaves = _leaves(maps)
+    a, b = _component(["r0"], truth, maps), _component(["r1"], truth, maps)
+    wrong = truth["r0"].inverse() @ truth["r1"] @ _flip(maps["r1"])
+    assert contradiction(leaves, a, b, wrong, ("r0", "r1")) == ""
+
+
+def test_the_tree_skips_a_member_pair_whose_join_is_contradicted(
+        world: OccupancyGrid) -> None:  # noqa: F811
+    maps, truth = make_team(world, 4)
+    oracle = Oracle(truth)
+    leaf_ids = {id(g) for g in maps.values()}
+
+    def aligner(x: OccupancyGrid, y: OccupancyGrid) -> FakeAlignment:
+        if id(x) not in leaf_ids or id(y) not in leaf_ids:
+            return FakeAlignment(Pose2(), False, 0.9, 0.5, "mosaics disagree")
+        got = oracle(x, y)
+        names = {x.frame_id.split("/")[0], y.frame_id.split("/")[0]}
+        if names == {"r0", "r2"}:  # the largest member pair is tried first: a wrong twin
+            return FakeAlignment(got.transform @ _flip(y), True, 0.97, 0.6, "")
+        return got
+
+    tree = MergeTree(aligner, always_ok)
+    tree.update_many(maps)
+    result = tree.complete("r0")
+    if result.unplaced:
+        pytest.fail(f"unplaced {result.unplaced}")
+    checks = [d for d in tree.decisions if d.source == "join-check"]
+    assert checks and not any(d.accepted for d in checks)
+    for robot, t in result.transforms.items():
+        dt, dr = t.distance(truth["r0"].inverse() @ truth[robot])
+        assert dt < 1e-6 and dr < 1e-6, robot
