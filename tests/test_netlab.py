@@ -98,8 +98,10 @@ def test_udp_loss_rule_drops_about_that_share_and_tcp_still_delivers(star: NetLa
         pa.send(op="publish", key="t/a/warm", size=100, count=1)
         if pb.wait_event("sample", 1.0, key="t/a/warm"):
             break
-    pa.send(op="publish", key="t/a/map", size=20_000, count=10)
-    assert pb.wait_until(lambda: pb.count("sample", key="t/a/map", ok=True) == 10, 60)
+    # 50 kB, not more: at 30 % loss each way TCP's back-off makes the time to move a
+    # large burst vary widely (200 kB once took over 60 s on a loaded machine).
+    pa.send(op="publish", key="t/a/map", size=5_000, count=10)
+    assert pb.wait_until(lambda: pb.count("sample", key="t/a/map", ok=True) == 10, 90)
     assert pb.count("sample", ok=False) == 0
     star.set_loss("a", 0)
     assert "numgen" not in star.loss_rules("a")
@@ -162,7 +164,12 @@ def _chain_delivery(lab: NetLab, b_config: dict[str, Any] | None) -> tuple[bool,
         if pc.wait_event("sample", 1.0, key="t/a/map") or tries_after_b == 5:
             break
         tries_after_b += 1
-    assert pc.wait_event("sample", 10, key="t/b/map"), "C must hear its neighbour B"
+    # B's first message may have gone out before C's subscription reached it: repeat it.
+    for k in range(20):
+        if pc.wait_event("sample", 1.0, key="t/b/map"):
+            break
+        pb.send(op="publish", key="t/b/map", size=1000, count=1, seq0=100 + k)
+    assert pc.wait_event("sample", 2.0, key="t/b/map"), "C must hear its neighbour B"
     return pb.count("sample", key="t/a/map") > 0, pc.count("sample", key="t/a/map") > 0
 
 
