@@ -88,12 +88,20 @@ def test_tls_paths(tmp_path: Path) -> None:
         config_entries(ZenohOptions(tls=TlsOptions(root_ca_certificate=tmp_path / "none")))
 
 
-@pytest.mark.parametrize("endpoint", ["127.0.0.1:7447", "foo/1.2.3.4:1", "tcp/", "tcp"])
+@pytest.mark.parametrize("endpoint", ["127.0.0.1:7447", "foo/1.2.3.4:1", "tcp/", "tcp",
+                                      "tcp/1.2.3.4:x", "tcp/1.2.3.4", "udp/1.2.3.4:70000",
+                                      "tcp/:7447"])
 def test_bad_endpoints(endpoint: str) -> None:
     with pytest.raises(ConfigError, match="bad Zenoh endpoint"):
         parse_endpoint(endpoint)
     with pytest.raises(ConfigError, match="bad Zenoh endpoint"):
         config_entries(ZenohOptions(connect=(endpoint,)))
+
+
+@pytest.mark.parametrize("endpoint", ["tcp/127.0.0.1:7447", "tcp/[::1]:0", "udp/10.0.0.1:7447",
+                                      "tcp/10.0.0.1:7447#iface=eth0", "unixsock-stream//tmp/z"])
+def test_good_endpoints(endpoint: str) -> None:
+    assert parse_endpoint(endpoint)[0] == endpoint.split("/", 1)[0]
 
 
 def test_block_timeout_in_microseconds() -> None:

@@ -32,6 +32,11 @@ def parse_endpoint(endpoint: str) -> tuple[str, str]:
             f"bad Zenoh endpoint {endpoint!r}: expected PROTO/ADDRESS with PROTO in "
             f"{', '.join(_PROTOCOLS)}, e.g. tcp/127.0.0.1:7447"
         )
+    if proto != "unixsock-stream":
+        host, colon, port = address.split("#", 1)[0].split("?", 1)[0].rpartition(":")
+        if not colon or not host or not port.isdigit() or int(port) > 65535:
+            raise ConfigError(f"bad Zenoh endpoint {endpoint!r}: the address must end in "
+                              ":PORT with PORT 0-65535, e.g. tcp/127.0.0.1:7447")
     return proto, address
 
 
