@@ -405,3 +405,48 @@ def test_tracking_reuses_evidence_from_the_current_versions(world: OccupancyGrid
     assert oracle.calls == calls
     assert tree.fusions_last_update == 0
     assert_transforms_match(tree, truth, "r0")
+
+
+def test_a_rebuild_of_the_same_versions_does_not_track_again(world: OccupancyGrid) -> None:
+    """A round built again (a teammate's alignment came) reuses the trackings of the
+    same grids: the same transforms, no new tracker call."""
+    maps, truth = make_team(world, 4)
+    oracle = Oracle(truth)
+    calls: list[Pose2] = []
+
+    def tracker(a: OccupancyGrid, b: OccupancyGrid, prior: Pose2) -> FakeAlignment:
+        calls.append(prior)
+        return FakeAlignment(prior, True, 0.97, 0.5, "")
+
+    tree = MergeTree(oracle, always_ok, track_growth=1.25, tracker=tracker)
+    tree.update_many(maps)
+    tree.update("r0", maps["r0"])      # a new version of r0: its path is tracked
+    tracked = len(calls)
+    assert tracked > 0 and tree.trackings_total == tracked
+    before = tree.complete("r0").transforms
+    tree.retry(["r0", "r1", "r2", "r3"])   # every node rebuilt over the same versions
+    assert len(calls) == tracked, "the same grids were tracked again"
+    assert tree.trackings_total == tracked
+    assert tree.complete("r0").transforms == before
+    tree.update("r0", maps["r0"])      # a newer version: tracked anew
+    assert len(calls) > tracked
+    assert_transforms_match(tree, truth, "r0")
+
+
+def test_a_failed_tracking_is_reused_only_from_the_same_prior(world: OccupancyGrid) -> None:
+    maps, truth = make_team(world, 2)
+    oracle = Oracle(truth)
+    calls: list[Pose2] = []
+
+    def failing(a: OccupancyGrid, b: OccupancyGrid, prior: Pose2) -> FakeAlignment:
+        calls.append(prior)
+        return FakeAlignment(prior, False, 0.5, 0.1, "acceptance 0.500 < 0.96")
+
+    tree = MergeTree(oracle, always_ok, track_growth=1.25, tracker=failing)
+    tree.update_many(maps)
+    tree.update("r1", maps["r1"])   # tracking fails, the global search places r1
+    n = len(calls)
+    assert n > 0 and tree.complete("r0").unplaced == ()
+    tree.retry(["r1"])               # same grids, same prior: not tracked again
+    assert len(calls) == n
+    assert_transforms_match(tree, truth, "r0")

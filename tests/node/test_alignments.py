@@ -202,3 +202,54 @@ def test_grids_hash_is_the_grids_identity(
     cells = a.data.copy()
     cells[0, 0] = 100 if cells[0, 0] != 100 else 0
     assert grids_hash(a, b) != grids_hash(OccupancyGrid(cells, a.resolution, a.origin), b)
+
+
+def test_a_refresh_tracks_the_held_transform_before_a_global_search(
+        crops: tuple[dict[str, OccupancyGrid], dict[str, Pose2]]) -> None:
+    """New map versions, tracked live; the quiet-time refresh: the owner tracks the
+    transform its tree holds and publishes it, the teammate verifies it, and both hold
+    the same transform, bit for bit, without a second global search."""
+    maps, truth = crops
+    team = Team(["r0", "r1"])
+    own, other = owner_and_other(team)
+    for r in (own, other):
+        assert not team.build(r, maps)
+    assert sum(team.ex[r].counts["global"] for r in (own, other)) == 1
+    for r in (own, other):            # version 2 of both maps: tracked, not searched
+        team.ex[r].begin_round()
+        team.trees[r].update_many(maps, {"r0": 2, "r1": 2})
+        assert not team.ex[r].end_round()
+    sent = len(team.sent)
+    for r in (own, other):
+        team.ex[r].begin_round()
+        team.trees[r].refresh()
+        assert not team.ex[r].end_round()
+    assert team.ex[own].counts["refresh_tracked"] == 1
+    assert len(team.sent) == sent + 1 and team.sent[-1][0] == own
+    assert team.ex[other].counts["shared_accepted"] == 2
+    assert sum(team.ex[r].counts["global"] for r in (own, other)) == 1
+    a, b = (team.trees[r].complete("r0") for r in (own, other))
+    assert a.transforms == b.transforms
+    assert_truth(team.trees[own], truth)
+
+
+def test_a_rebuild_reuses_the_tracking_of_a_teammates_transform(
+        crops: tuple[dict[str, OccupancyGrid], dict[str, Pose2]]) -> None:
+    """A teammate's alignment of other versions, tracked here once: a rebuild of the
+    same grids does not track it again."""
+    maps, truth = crops
+    team = Team(["r0", "r1"])
+    own, other = owner_and_other(team)
+    assert not team.build(own, maps)          # the owner's search of version 1
+    ex = team.ex[other]
+    ex.begin_round()                          # version 2 here
+    team.trees[other].update_many(maps, {"r0": 2, "r1": 2})
+    assert not ex.end_round()
+    before = team.trees[other].complete("r0").transforms
+    ex.begin_round()                          # built again (as when a result comes)
+    team.trees[other].retry(["r0", "r1"])
+    assert not ex.end_round()
+    assert team.trees[other].complete("r0").transforms == before
+    assert ex.counts["shared_tracked"] == 1 and ex.counts["tracked"] == 1
+    assert ex.counts["global"] == 0
+    assert_truth(team.trees[other], truth)

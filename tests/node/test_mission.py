@@ -42,7 +42,9 @@ def test_three_robot_mission_converges(tmp_path: Path) -> None:
         assert robot["idle_bytes_per_s"] is not None and robot["idle_bytes_per_s"] <= 50
     # global searches divided across the team and shared: fewer than one per pair per robot
     counts = [r["alignments"] for r in doc["robots"].values()]
-    assert all(c.get("published", 0) == c.get("global", 0) for c in counts)
+    # every search run here is published, and so is a refresh's tracking of a held one
+    assert all(c.get("published", 0) == c.get("global", 0) + c.get("refresh_tracked", 0)
+               for c in counts)
     assert sum(c.get("shared_accepted", 0) + c.get("shared_tracked", 0)
                + c.get("shared_rejection", 0) for c in counts) > 0
     assert sum(r["bytes_sent_by_channel"]["align"] for r in doc["robots"].values()) > 0

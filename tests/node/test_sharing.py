@@ -126,7 +126,8 @@ def test_robots_converge_with_fewer_global_searches_when_sharing(tmp_path: Path)
         st = statuses[n.cfg.robot_id]
         assert st.complete is not None and sorted(st.complete.placed) == ROBOTS
         counts = st.alignments
-        assert counts.get("published", 0) == counts.get("global", 0)
+        assert counts.get("published", 0) == (counts.get("global", 0)
+                                              + counts.get("refresh_tracked", 0))
         used += (counts.get("shared_accepted", 0) + counts.get("shared_tracked", 0)
                  + counts.get("shared_rejection", 0))
         # forged alignments are counted rejections and make nobody a member

@@ -49,10 +49,14 @@ class PairFuser:
         #: (robot a, robot b) -> the last accepted transform of b's frame into a's.
         self.good: dict[tuple[str, str], Good] = {}
         self._memo: dict[tuple[Sig, Sig], AlignmentLike] = {}
+        #: (grids of a, grids of b, keep) -> (prior, result) of the last tracking of them.
+        self._tracks: dict[tuple[Sig, Sig, bool], tuple[Pose2, AlignmentLike]] = {}
         # (ids of a, ids of b) -> known cells of each side when their fusion first failed
         self._failed: dict[tuple[tuple[str, ...], tuple[str, ...]], tuple[int, int]] = {}
         #: Whether a result since the last :meth:`reset` depends on history.
         self.tracked = False
+        #: A refresh (set by the tree): global alignments may be tracked from held ones.
+        self.refreshing = False
         self._waited = False  # an alignment of this fuse() waits for a teammate's
 
     def reset(self, current: set[tuple[str, int]]) -> None:
@@ -60,6 +64,8 @@ class PairFuser:
         self.tracked = False
         self._memo = {k: v for k, v in self._memo.items()
                       if all((r, ver) in current for side in k for r, ver, _ in side)}
+        self._tracks = {k: v for k, v in self._tracks.items()
+                        if all((r, ver) in current for side in k[:2] for r, ver, _ in side)}
 
     def fuse(self, a: Component, b: Component) -> Pose2 | None:
         """Transform of b's frame into a's frame if verified, else None.
@@ -91,10 +97,12 @@ class PairFuser:
         """What a component's grid is a pure function of: members, versions, placements."""
         return tuple((r, self.leaves[r].version, c.members[r]) for r in sorted(c.members))
 
-    def _aligned(self, sig_a: Sig, sig_b: Sig, a: OccupancyGrid, b: OccupancyGrid
-                 ) -> AlignmentLike:
+    def _aligned(self, sig_a: Sig, sig_b: Sig, a: OccupancyGrid, b: OccupancyGrid,
+                 held: Pose2 | None = None) -> AlignmentLike:
         """``align(a, b)``, computed once per pair of grids (a global search is
-        deterministic, so reusing it keeps the result independent of arrival order)."""
+        deterministic, so reusing it keeps the result independent of arrival order).
+        ``held``: in a refresh, the transform this tree holds for the pair (b into a),
+        which the shared alignments may track before a search."""
         key = (sig_a, sig_b)
         res = self._memo.get(key)
         if res is not None:
@@ -104,10 +112,13 @@ class PairFuser:
             self.stats.fusions_total += 1
             res = self._memo[key] = self._align(a, b)
             return res
-        res = cast(AlignmentLike, keyed(sig_a, sig_b, a, b, self.track_growth <= 1.0))
+        res = cast(AlignmentLike, keyed(sig_a, sig_b, a, b, self.track_growth <= 1.0,
+                                        held if self.refreshing else None))
         self._waited = self._waited or bool(getattr(res, "pending", False))
         if getattr(res, "volatile", False):
             self.tracked = True  # a teammate's result at other versions: refresh() when quiet
+            if res.accepted:  # tracked on these grids: a rebuild reuses it (:meth:`_track`)
+                self._tracks[(sig_a, sig_b, False)] = (res.transform, res)
         else:
             self.stats.fusions_total += 1
             self._memo[key] = res
@@ -118,7 +129,10 @@ class PairFuser:
 
     def _fuse_fresh(self, a: Component, b: Component, ids_a: tuple[str, ...],
                     ids_b: tuple[str, ...]) -> Pose2 | None:
-        found = self._prior_pair(a, b, fresh_only=True)
+        sig_a, sig_b = self._sig(a), self._sig(b)
+        memo = self._memo.get((sig_a, sig_b))
+        # A global alignment of these very grids (a rebuild) is used as is, not tracked.
+        found = None if memo is not None and memo.accepted else self._prior_pair(a, b, True)
         if found is not None:
             ra, rb, rel = found
             t = self._reverify(a, b, a.members[ra] @ rel @ b.members[rb].inverse(),
@@ -130,7 +144,8 @@ class PairFuser:
                 self.stats.verifications += 1
                 self.tracked = True
                 return t
-        res = self._aligned(self._sig(a), self._sig(b), a.grid, b.grid)
+        res = self._aligned(sig_a, sig_b, a.grid, b.grid,
+                            self._prior(a, b, False, any_version=True))
         if res.accepted:
             t = res.transform
             self._remember(a, b, t)
@@ -163,8 +178,9 @@ class PairFuser:
         pairs = [(ra, rb) for ra in order(a) for rb in order(b)][: self._member_pairs]
         for ra, rb in pairs:
             la, lb = self.leaves[ra], self.leaves[rb]
+            good = self.good.get((ra, rb))
             res = self._aligned(((ra, la.version, Pose2()),), ((rb, lb.version, Pose2()),),
-                                la.grid, lb.grid)
+                                la.grid, lb.grid, None if good is None else good.rel)
             if getattr(res, "pending", False):
                 continue
             self.stats.record(FusionDecision(
@@ -182,8 +198,8 @@ class PairFuser:
         """Refine (tracker / keeper) or score a known transform on the current maps."""
         tracker = self._keeper if keep else self._tracker
         if tracker is not None:
-            self.stats.trackings += 1
-            res = tracker(a.grid, b.grid, prior)
+            res = self._track(tracker, (self._sig(a), self._sig(b), keep), a.grid, b.grid,
+                              prior)
             ok, t, acc, ov, why = (res.accepted, res.transform, res.acceptance, res.overlap,
                                    res.reason)
         else:
@@ -196,6 +212,27 @@ class PairFuser:
         if ok and tracker is not None:
             self._remember(a, b, t)
         return t if ok else None
+
+    def _track(self, tracker: Tracker, key: tuple[Sig, Sig, bool], a: OccupancyGrid,
+               b: OccupancyGrid, prior: Pose2) -> AlignmentLike:
+        """``tracker`` on grids ``a``, ``b`` (``key``: their signatures, and whether it is
+        the keeper) from ``prior``, once.
+
+        A rebuild of the same grids (a round built again when a teammate's alignment
+        arrives) reuses the last tracking of them: the same result if it was accepted
+        (it verified on exactly these grids; its prior was the previous round's), else
+        only for the same prior. A pure round (a refresh) reuses results of the same
+        prior only, so that it depends on the grids and the prior alone.
+        """
+        hit = self._tracks.get(key)
+        if hit is not None and (hit[0] == prior or (
+                hit[1].accepted and self.track_growth > 1.0)):
+            self.stats.track_reuses += 1
+            return hit[1]
+        self.stats.trackings += 1
+        res = tracker(a, b, prior)
+        self._tracks[key] = (prior, res)
+        return res
 
     def _remember(self, a: Component, b: Component, t: Pose2) -> None:
         """Store robot-to-robot transforms implied by an accepted a<-b alignment."""
@@ -218,8 +255,9 @@ class PairFuser:
         pairs = sorted(self._prior_pairs(a, b, fresh_only=True),
                        key=lambda p: (-size[p[0]] - size[p[1]], p[0], p[1]))
         for ra, rb, rel in pairs[: self._member_pairs]:
-            self.stats.trackings += 1
-            res = self._tracker(self.leaves[ra].grid, self.leaves[rb].grid, rel)
+            la, lb = self.leaves[ra], self.leaves[rb]
+            key = (((ra, la.version, Pose2()),), ((rb, lb.version, Pose2()),), False)
+            res = self._track(self._tracker, key, la.grid, lb.grid, rel)
             self.stats.record(FusionDecision((ra,), (rb,), res.accepted, res.acceptance,
                                               res.overlap, res.reason, "tracked-members"))
             if res.accepted:
@@ -228,30 +266,33 @@ class PairFuser:
                 return t
         return None
 
-    def _prior(self, a: Component, b: Component, fresh_only: bool) -> Pose2 | None:
-        """A transform accepted earlier between a member of a and one of b (b into a)."""
-        found = self._prior_pair(a, b, fresh_only)
+    def _prior(self, a: Component, b: Component, fresh_only: bool,
+               any_version: bool = False) -> Pose2 | None:
+        """A transform accepted earlier between a member of a and one of b (b into a);
+        ``any_version``: of whichever map versions."""
+        found = self._prior_pair(a, b, fresh_only, any_version)
         if found is None:
             return None
         ra, rb, rel = found
         return a.members[ra] @ rel @ b.members[rb].inverse()
 
-    def _prior_pair(self, a: Component, b: Component, fresh_only: bool
-                    ) -> tuple[str, str, Pose2] | None:
+    def _prior_pair(self, a: Component, b: Component, fresh_only: bool,
+                    any_version: bool = False) -> tuple[str, str, Pose2] | None:
         """The first of :meth:`_prior_pairs` (sorted by robot ids), or None."""
-        return next(iter(self._prior_pairs(a, b, fresh_only)), None)
+        return next(iter(self._prior_pairs(a, b, fresh_only, any_version)), None)
 
-    def _prior_pairs(self, a: Component, b: Component, fresh_only: bool
-                     ) -> list[tuple[str, str, Pose2]]:
+    def _prior_pairs(self, a: Component, b: Component, fresh_only: bool,
+                     any_version: bool = False) -> list[tuple[str, str, Pose2]]:
         """``(ra, rb, rb's frame into ra's)`` accepted earlier.
 
         For keeping a last good transform, only evidence from older map versions counts,
         so that the same set of maps gives the same result whatever order they arrived
         in. With ``fresh_only`` (tracking, history-dependent by nature and undone by
         ``MergeTree.refresh``), any earlier evidence counts, if neither map has grown by more
-        than ``track_growth`` since.
+        than ``track_growth`` since. ``any_version``: every transform held (a refresh's
+        starting point for tracking).
         """
-        if fresh_only and self.track_growth <= 1.0:
+        if fresh_only and self.track_growth <= 1.0 and not any_version:
             return []
         out = []
         for ra in sorted(a.members):
@@ -260,7 +301,8 @@ class PairFuser:
                 if good is None:
                     continue
                 la, lb = self.leaves[ra], self.leaves[rb]
-                if not fresh_only and (good.va, good.vb) == (la.version, lb.version):
+                if not (fresh_only or any_version) and (good.va, good.vb) == (
+                        la.version, lb.version):
                     continue  # (tracking is history-dependent anyway; refresh undoes it)
                 if fresh_only and (
                     la.known > self.track_growth * good.known_a

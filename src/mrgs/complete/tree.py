@@ -220,10 +220,12 @@ class MergeTree:
         """
         self._cache = {}
         growth, self._pairs.track_growth = self._pairs.track_growth, 1.0
+        self._pairs.refreshing = True
         try:
             return self._rebuild()
         finally:
             self._pairs.track_growth = growth
+            self._pairs.refreshing = False
 
     def retry(self, robots: Iterable[str], pure: bool = False) -> int:
         """Recompute the nodes above ``robots`` (pairs of theirs waited for a teammate's
@@ -235,10 +237,12 @@ class MergeTree:
         growth = self._pairs.track_growth
         if pure:
             self._pairs.track_growth = 1.0
+            self._pairs.refreshing = True
         try:
             return self._rebuild()
         finally:
             self._pairs.track_growth = growth
+            self._pairs.refreshing = False
 
     def remove(self, robot: str) -> int:
         """Forget a robot's map (its last good transforms are kept for when it returns)."""

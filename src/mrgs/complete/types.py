@@ -84,6 +84,7 @@ class Stats:
     decision_count: int = 0
     verifications: int = 0
     trackings: int = 0   # tracker calls (ICP + verification of a known transform)
+    track_reuses: int = 0   # trackings of the same grids reused instead (a rebuild)
 
     def record(self, decision: FusionDecision) -> None:
         self.decisions.append(decision)

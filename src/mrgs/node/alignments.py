@@ -129,6 +129,8 @@ class AlignmentExchange:
         self._seen: set[bytes] = set()            # pair keys waiting this round
         self._blocked: set[str] = set()           # robots of pairs waiting this round
         self._last_blocked: frozenset[str] = frozenset()
+        #: (grids hash, prior) -> tracking of a teammate's transform on those grids.
+        self._tracks: OrderedDict[tuple[bytes, Pose2], AlignmentLike] = OrderedDict()
 
     # ------------------------------------------------------------ the tree's side
 
@@ -160,23 +162,26 @@ class AlignmentExchange:
         return search
 
     def keyed(self, sig_a: Sig, sig_b: Sig, a: OccupancyGrid, b: OccupancyGrid,
-              pure: bool) -> Outcome:
-        """The alignment of grid ``b`` into grid ``a`` (signatures ``sig_a``, ``sig_b``)."""
+              pure: bool, held: Pose2 | None = None) -> Outcome:
+        """The alignment of grid ``b`` into grid ``a`` (signatures ``sig_a``, ``sig_b``);
+        ``held``: in a refresh, the transform the tree holds for them, tracked before a
+        global search is run here."""
         ids_a, ids_b = tuple(r for r, _, _ in sig_a), tuple(r for r, _, _ in sig_b)
         h = grids_hash(a, b)
         with self._lock:
             hint = self._exact.get(h)
         if hint is not None and (hint[1].a, hint[1].b) == (_members(sig_a), _members(sig_b)):
             out = self._use_exact(hint[0], hint[1], a, b)
-            return out if out is not None else self._search(sig_a, sig_b, a, b, h, "fallback")
+            return out if out is not None else self._search(sig_a, sig_b, a, b, h, "fallback",
+                                                            held)
         if self._blocked & {*ids_a, *ids_b}:
             return self._wait(None, ids_a, ids_b, "waits for a lower pair")
         key = pair_key(ids_a, ids_b)
         who = self.membership.owner(key)
         if who == self.me:
-            return self._search(sig_a, sig_b, a, b, h, "")
+            return self._search(sig_a, sig_b, a, b, h, "", held)
         if not pure:
-            out = self._from_teammates(sig_a, sig_b, a, b)
+            out = self._from_teammates(sig_a, sig_b, a, b, h)
             if out is not None:
                 return out
         now = self._clock()
@@ -186,7 +191,7 @@ class AlignmentExchange:
             if late:
                 del self._waiting[key]
         if late:
-            return self._search(sig_a, sig_b, a, b, h, "fallback")
+            return self._search(sig_a, sig_b, a, b, h, "fallback", held)
         return self._wait(key, ids_a, ids_b, f"waits for {who}'s search")
 
     def begin_round(self) -> None:
@@ -251,9 +256,15 @@ class AlignmentExchange:
         return Outcome(Pose2(), False, 0.0, 0.0, why, volatile=True, pending=True)
 
     def _search(self, sig_a: Sig, sig_b: Sig, a: OccupancyGrid, b: OccupancyGrid, h: bytes,
-                why: str) -> Outcome:
-        res = self._align(a, b)
-        self.counts["global"] += 1
+                why: str, held: Pose2 | None = None) -> Outcome:
+        """The pair's result, computed here and published: the tracking of ``held`` if
+        given and it verifies (a refresh), else a global search."""
+        res = None if held is None else self._stable_track(h, a, b, held)
+        if res is not None:
+            self.counts["refresh_tracked"] += 1
+        else:
+            res = self._align(a, b)
+            self.counts["global"] += 1
         if why:
             self.counts[why] += 1
         t = quantize(res.transform)
@@ -271,11 +282,8 @@ class AlignmentExchange:
             self.counts["shared_rejection"] += 1
             return Outcome(body.transform, False, body.acceptance, body.overlap,
                            f"{sender}'s search rejected it", body.margin)
-        res = self._tracker(a, b, body.transform)
-        self.counts["tracked"] += 1
-        shift, turn = res.transform.distance(body.transform)
-        near = shift <= _NEAR_CELLS * max(a.resolution, b.resolution) and turn <= _NEAR_RAD
-        if res.accepted and near:
+        res = self._track_once(body.grids, a, b, body.transform)
+        if res.accepted and _near(res.transform, body.transform, a, b):
             self.counts["shared_accepted"] += 1
             return Outcome(body.transform, True, res.acceptance, res.overlap, "", body.margin)
         with self._lock:
@@ -285,8 +293,8 @@ class AlignmentExchange:
         self.counts["shared_unverified"] += 1
         return None
 
-    def _from_teammates(self, sig_a: Sig, sig_b: Sig, a: OccupancyGrid, b: OccupancyGrid
-                        ) -> Outcome | None:
+    def _from_teammates(self, sig_a: Sig, sig_b: Sig, a: OccupancyGrid, b: OccupancyGrid,
+                        h: bytes) -> Outcome | None:
         """Outside a pure round: a teammate's result at other versions of the same robots."""
         ids_a, ids_b = tuple(r for r, _, _ in sig_a), tuple(r for r, _, _ in sig_b)
         with self._lock:
@@ -299,13 +307,48 @@ class AlignmentExchange:
             return Outcome(Pose2(), False, neg.acceptance, neg.overlap,
                            "a teammate's search of these maps rejected it", volatile=True)
         for pa, pb, rel in priors[:2]:
-            res = self._tracker(a, b, pa @ rel @ pb.inverse())
-            self.counts["tracked"] += 1
+            res = self._track_once(h, a, b, pa @ rel @ pb.inverse())
             if res.accepted:
                 self.counts["shared_tracked"] += 1
                 return Outcome(res.transform, True, res.acceptance, res.overlap, "",
                                volatile=True)
         return None
+
+
+    def _stable_track(self, h: bytes, a: OccupancyGrid, b: OccupancyGrid, held: Pose2
+                      ) -> AlignmentLike | None:
+        """``held`` tracked on the grids, if that verifies and its rounded transform is
+        one teammates will verify: tracking again from it verifies and stays near (the
+        check of :meth:`_use_exact`, the same computation on the same grids)."""
+        res = self._track_once(h, a, b, held)
+        if not res.accepted:
+            return None
+        t = quantize(res.transform)
+        again = self._track_once(h, a, b, t)
+        return res if again.accepted and _near(again.transform, t, a, b) else None
+
+    def _track_once(self, h: bytes, a: OccupancyGrid, b: OccupancyGrid, prior: Pose2
+                    ) -> AlignmentLike:
+        """The tracking of grids ``a``, ``b`` (hash ``h``) from ``prior``, run once: a
+        round built again (a teammate's result came) reuses it (the tracker is a
+        deterministic function of the grids and the prior)."""
+        key = (h, prior)
+        with self._lock:
+            res = self._tracks.get(key)
+        if res is not None:
+            self.counts["track_reused"] += 1
+            return res
+        res = self._tracker(a, b, prior)
+        self.counts["tracked"] += 1
+        with self._lock:
+            _lru_put(self._tracks, key, res, self._max)
+        return res
+
+
+def _near(moved: Pose2, start: Pose2, a: OccupancyGrid, b: OccupancyGrid) -> bool:
+    """Whether ICP from ``start`` stayed near it (a shared transform is used only so)."""
+    shift, turn = moved.distance(start)
+    return shift <= _NEAR_CELLS * max(a.resolution, b.resolution) and turn <= _NEAR_RAD
 
 
 def _no_older(body: SharedAlignment, sig_a: Sig, sig_b: Sig) -> bool:

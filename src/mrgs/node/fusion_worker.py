@@ -77,6 +77,7 @@ class FusionWorker:
         self._waiting = False   # the last build left pairs waiting for teammates
         self._pure = False      # the last build was a refresh
         self._poked = False
+        self._shown = False     # a complete map has been handed on
         if rounds is not None:
             rounds.on_change = self.poke
         self._thread = threading.Thread(target=self._run, name="mrgs-fusion", daemon=True)
@@ -184,31 +185,35 @@ class FusionWorker:
                     self._busy = False
                     self._cond.notify_all()
 
-    def _round(self, build: Callable[[], None], pure: bool) -> None:
-        """One build of the tree, telling the shared alignments where it begins and ends."""
+    def _round(self, build: Callable[[], int], pure: bool) -> None:
+        """One build of the tree, telling the shared alignments where it begins and ends.
+
+        A pure round (a refresh) that leaves pairs waiting for teammates is not shown:
+        its components wait apart, so the last complete map stays until it completes.
+        """
         self._pure = pure
+        before = self._tree.decision_count
         if self._rounds is not None:
             self._rounds.begin_round()
         try:
-            build()
+            fusions = build()
         finally:
             waiting = self._rounds is not None and self._rounds.end_round()
             with self._cond:
                 self._waiting = waiting
+        if not (pure and waiting and self._shown):
+            self._emit(fusions, before)
 
-    def _refresh(self) -> None:
+    def _refresh(self) -> int:
         """The stream has been quiet: recompute with full alignments (order independent)."""
-        before = self._tree.decision_count
-        self._emit(self._tree.refresh(), before)
+        return self._tree.refresh()
 
-    def _retry(self) -> None:
+    def _retry(self) -> int:
         """A teammate's alignment came (or a deadline passed): build again, same mode."""
-        before = self._tree.decision_count
         robots = frozenset() if self._rounds is None else self._rounds.waiting_robots()
-        self._emit(self._tree.retry(robots, self._pure), before)
+        return self._tree.retry(robots, self._pure)
 
-    def _apply(self, batch: dict[str, tuple[OccupancyGrid, int] | None]) -> None:
-        before = self._tree.decision_count
+    def _apply(self, batch: dict[str, tuple[OccupancyGrid, int] | None]) -> int:
         fusions = 0
         for robot in sorted(r for r, item in batch.items() if item is None):
             fusions += self._tree.remove(robot)
@@ -216,7 +221,7 @@ class FusionWorker:
         if maps:   # one build for the whole batch: shared nodes are fused once
             fusions += self._tree.update_many({r: g for r, (g, _) in maps.items()},
                                               {r: v for r, (_, v) in maps.items()})
-        self._emit(fusions, before)
+        return fusions
 
     def _emit(self, fusions: int, before: int) -> None:
         robots = self._tree.robots
@@ -227,5 +232,6 @@ class FusionWorker:
         included = {r: v for r in complete.transforms
                     if (v := self._tree.version(r)) is not None}
         new = self._tree.decisions_since(before)
+        self._shown = True
         grids = {r: g for r in robots if (g := self._tree.grid(r)) is not None}
         self._on_result(FusionResult(complete, included, fusions, new, time.time(), grids))
