@@ -450,3 +450,22 @@ def test_a_failed_tracking_is_reused_only_from_the_same_prior(world: OccupancyGr
     tree.retry(["r1"])               # same grids, same prior: not tracked again
     assert len(calls) == n
     assert_transforms_match(tree, truth, "r0")
+
+
+def test_a_left_component_apart_is_tried_against_what_the_left_took_in(
+        world: OccupancyGrid) -> None:
+    """r0 and r1 do not align on their own maps, but r1 aligns with the mosaic of r0,
+    r2 and r3: the component r1, left apart below, is tried against it and placed."""
+    maps, truth = make_team(world, 4)
+    oracle = Oracle(truth)
+
+    def aligner(a: OccupancyGrid, b: OccupancyGrid) -> FakeAlignment:
+        if {id(a), id(b)} == {id(maps["r0"]), id(maps["r1"])}:
+            return FakeAlignment(Pose2(), False, 0.5, 0.1, "no overlap")
+        return oracle(a, b)
+
+    tree = MergeTree(aligner, always_ok)
+    tree.update_many(maps)
+    result = tree.complete("r0")
+    assert result.unplaced == ()
+    assert_transforms_match(tree, truth, "r0")

@@ -253,3 +253,33 @@ def test_a_rebuild_reuses_the_tracking_of_a_teammates_transform(
     assert ex.counts["shared_tracked"] == 1 and ex.counts["tracked"] == 1
     assert ex.counts["global"] == 0
     assert_truth(team.trees[other], truth)
+
+
+def grown(g: OccupancyGrid, cells: int) -> OccupancyGrid:
+    """``g`` with a border of free cells: the same world, more known cells."""
+    res = g.resolution
+    return OccupancyGrid(np.pad(g.data, cells, constant_values=0), res,
+                         g.origin @ Pose2(-cells * res, -cells * res, 0.0), g.frame_id)
+
+
+def test_a_live_pair_tracks_its_held_transform_rather_than_wait_for_the_owner(
+        crops: tuple[dict[str, OccupancyGrid], dict[str, Pose2]]) -> None:
+    maps, truth = crops
+    now = [100.0]
+    team = Team(["r0", "r1"], clock=lambda: now[0])
+    team.deliver = False                      # the owner's results never come here
+    _, other = owner_and_other(team)
+    ex, tree = team.ex[other], team.trees[other]
+    assert team.build(other, maps)            # waits for the owner, which stays silent
+    now[0] = 106.0
+    ex.begin_round()
+    tree.retry(ex.waiting_robots())
+    assert not ex.end_round()
+    assert ex.counts["fallback"] == 1 and tree.complete("r0").unplaced == ()
+    big = {r: grown(g, 60) for r, g in maps.items()}   # grown by more than 25 %
+    ex.begin_round()
+    tree.update_many(big, {"r0": 2, "r1": 2})
+    assert not ex.end_round(), "a verified held transform: nothing waits"
+    assert ex.counts["held_tracked"] == 1 and ex.counts["global"] == 1
+    assert tree.tracked, "a refresh will replace it"
+    assert_truth(tree, truth)

@@ -101,8 +101,8 @@ class PairFuser:
                  held: Pose2 | None = None) -> AlignmentLike:
         """``align(a, b)``, computed once per pair of grids (a global search is
         deterministic, so reusing it keeps the result independent of arrival order).
-        ``held``: in a refresh, the transform this tree holds for the pair (b into a),
-        which the shared alignments may track before a search."""
+        ``held``: the transform this tree holds for the pair (b into a), which shared
+        alignments may track (in a refresh before a search, live rather than wait)."""
         key = (sig_a, sig_b)
         res = self._memo.get(key)
         if res is not None:
@@ -112,8 +112,9 @@ class PairFuser:
             self.stats.fusions_total += 1
             res = self._memo[key] = self._align(a, b)
             return res
-        res = cast(AlignmentLike, keyed(sig_a, sig_b, a, b, self.track_growth <= 1.0,
-                                        held if self.refreshing else None))
+        pure = self.track_growth <= 1.0
+        res = cast(AlignmentLike, keyed(sig_a, sig_b, a, b, pure,
+                                        held if self.refreshing or not pure else None))
         self._waited = self._waited or bool(getattr(res, "pending", False))
         if getattr(res, "volatile", False):
             self.tracked = True  # a teammate's result at other versions: refresh() when quiet

@@ -22,8 +22,10 @@ Design, and how it goes beyond the seed:
   for three or more robots).
 * **Verified fusions only.** An alignment enters the tree only if the aligner accepted
   it (:class:`mrgs.fusion.Alignment`). A rejected pair is not forced: both components
-  travel up and are tried again against the other components at every higher level,
-  so a robot that cannot be placed yet stays a separate, *unplaced* component.
+  travel up and are tried again against the other components at every higher level
+  (and against a component of their own side once it took in components of the other
+  side, which they were never tried against), so a robot that cannot be placed yet
+  stays a separate, *unplaced* component.
 * **Last good result kept.** Robot map frames are fixed, so a transform that was once
   accepted between two robots stays a valid estimate. When a new alignment of the same
   two robots is rejected, the last accepted transform is re-scored on the new maps and
@@ -304,9 +306,11 @@ class MergeTree:
 
     def _join(self, left: tuple[Component, ...], right: tuple[Component, ...]
               ) -> tuple[Component, ...]:
-        """Fuse the components of two subtrees; pairs on the same side were tried below."""
+        """Fuse the components of two subtrees; pairs on the same side were tried below,
+        except against what the other side brought in (:meth:`_rejoin`)."""
         lefts = sorted(left, key=_order)
         rights = sorted(right, key=_order)
+        grown: set[int] = set()   # lefts that took in a right component
         merged = True
         while merged and lefts and rights:
             merged = False
@@ -315,12 +319,33 @@ class MergeTree:
                     t = self._pairs.fuse(a, b)
                     if t is not None:
                         lefts[i] = self._combine(a, b, t)
+                        grown.add(i)
                         del rights[j]
                         merged = True
                         break
                 if merged:
                     break
+        lefts = self._rejoin(lefts, grown)
         return tuple(sorted(lefts + rights, key=_order))
+
+    def _rejoin(self, lefts: list[Component], grown: set[int]) -> list[Component]:
+        """Left components apart, tried against the left ones that took in right
+        components: they were never tried against those right members."""
+        apart = [i for i in range(len(lefts)) if i not in grown]
+        merged = True
+        while merged and apart and grown:
+            merged = False
+            for i in sorted(grown):
+                for j in apart:
+                    t = self._pairs.fuse(lefts[i], lefts[j])
+                    if t is not None:
+                        lefts[i] = self._combine(lefts[i], lefts[j], t)
+                        apart.remove(j)
+                        merged = True
+                        break
+                if merged:
+                    break
+        return [c for k, c in enumerate(lefts) if k in grown or k in apart]
 
     def _combine(self, a: Component, b: Component, t: Pose2) -> Component:
         members = dict(a.members)

@@ -13,10 +13,16 @@ refresh, whose result may depend on the grids only). For a pair of grids:
    is a counted rejection (``alignment_unverified``) and this robot searches itself.
 2. Otherwise, if this robot owns the pair (:mod:`mrgs.node.assign`), it runs the global
    search, rounds the transform to the wire's compact pose (what teammates will read)
-   and publishes it, accepted or not.
+   and publishes it, accepted or not. In a refresh it first tracks the transform its
+   tree holds for the pair (earlier versions) and publishes that instead if it verifies
+   and tracking again from its rounded form verifies and stays near it (exactly the
+   check every teammate will run on the same grids); a refresh thus costs trackings,
+   and a global search only where tracking fails.
 3. Otherwise, outside a pure round, a teammate's alignment of the same robots at other
    map versions is tracked from (robot map frames are fixed), and a teammate's rejection
-   at versions no older than those held is adopted; neither is memoised.
+   at versions no older than those held is adopted; failing both, the transform this
+   tree holds is tracked; none of these is memoised as a search (the refresh replaces
+   them). Every tracking runs once per pair of grids and start (a rebuild reuses it).
 4. Otherwise the pair *waits*: the tree leaves it apart this round and the fusion worker
    builds again when a shared alignment arrives. Pairs involving a robot that waits are
    not searched in the same round (their result would be discarded). When the owner has
@@ -164,24 +170,25 @@ class AlignmentExchange:
     def keyed(self, sig_a: Sig, sig_b: Sig, a: OccupancyGrid, b: OccupancyGrid,
               pure: bool, held: Pose2 | None = None) -> Outcome:
         """The alignment of grid ``b`` into grid ``a`` (signatures ``sig_a``, ``sig_b``);
-        ``held``: in a refresh, the transform the tree holds for them, tracked before a
-        global search is run here."""
+        ``held``: the transform the tree holds for them (of earlier map versions): in a
+        pure round (a refresh) tracked before a search is run here, in a live round
+        tracked instead of waiting for the owner's search."""
         ids_a, ids_b = tuple(r for r, _, _ in sig_a), tuple(r for r, _, _ in sig_b)
         h = grids_hash(a, b)
         with self._lock:
             hint = self._exact.get(h)
         if hint is not None and (hint[1].a, hint[1].b) == (_members(sig_a), _members(sig_b)):
             out = self._use_exact(hint[0], hint[1], a, b)
-            return out if out is not None else self._search(sig_a, sig_b, a, b, h, "fallback",
-                                                            held)
+            return out if out is not None else self._search(
+                sig_a, sig_b, a, b, h, "fallback", held if pure else None)
         if self._blocked & {*ids_a, *ids_b}:
             return self._wait(None, ids_a, ids_b, "waits for a lower pair")
         key = pair_key(ids_a, ids_b)
         who = self.membership.owner(key)
         if who == self.me:
-            return self._search(sig_a, sig_b, a, b, h, "", held)
+            return self._search(sig_a, sig_b, a, b, h, "", held if pure else None)
         if not pure:
-            out = self._from_teammates(sig_a, sig_b, a, b, h)
+            out = self._from_teammates(sig_a, sig_b, a, b, h, held)
             if out is not None:
                 return out
         now = self._clock()
@@ -191,7 +198,7 @@ class AlignmentExchange:
             if late:
                 del self._waiting[key]
         if late:
-            return self._search(sig_a, sig_b, a, b, h, "fallback", held)
+            return self._search(sig_a, sig_b, a, b, h, "fallback", held if pure else None)
         return self._wait(key, ids_a, ids_b, f"waits for {who}'s search")
 
     def begin_round(self) -> None:
@@ -294,8 +301,9 @@ class AlignmentExchange:
         return None
 
     def _from_teammates(self, sig_a: Sig, sig_b: Sig, a: OccupancyGrid, b: OccupancyGrid,
-                        h: bytes) -> Outcome | None:
-        """Outside a pure round: a teammate's result at other versions of the same robots."""
+                        h: bytes, held: Pose2 | None = None) -> Outcome | None:
+        """Outside a pure round: a teammate's result at other versions of the same robots
+        tracked, else the transform held here (``held``) tracked, rather than waiting."""
         ids_a, ids_b = tuple(r for r, _, _ in sig_a), tuple(r for r, _, _ in sig_b)
         with self._lock:
             neg = self._negative.get((ids_a, ids_b))
@@ -306,10 +314,11 @@ class AlignmentExchange:
             self.counts["shared_rejection"] += 1
             return Outcome(Pose2(), False, neg.acceptance, neg.overlap,
                            "a teammate's search of these maps rejected it", volatile=True)
-        for pa, pb, rel in priors[:2]:
-            res = self._track_once(h, a, b, pa @ rel @ pb.inverse())
+        starts = [(pa @ rel @ pb.inverse(), "shared_tracked") for pa, pb, rel in priors[:2]]
+        for prior, what in starts + ([] if held is None else [(held, "held_tracked")]):
+            res = self._track_once(h, a, b, prior)
             if res.accepted:
-                self.counts["shared_tracked"] += 1
+                self.counts[what] += 1
                 return Outcome(res.transform, True, res.acceptance, res.overlap, "",
                                volatile=True)
         return None
