@@ -8,12 +8,12 @@ from collections.abc import Mapping
 from typing import cast
 
 from mrgs.complete.join_check import contradiction
+from mrgs.complete.priors import HeldTransforms
 from mrgs.complete.types import (
     Aligner,
     AlignmentLike,
     Component,
     FusionDecision,
-    Good,
     Leaf,
     Scorer,
     Sig,
@@ -47,8 +47,7 @@ class PairFuser:
         self._tracker = tracker
         self._keeper = keeper if keeper is not None else tracker
         self._member_pairs = member_pairs
-        #: (robot a, robot b) -> the last accepted transform of b's frame into a's.
-        self.good: dict[tuple[str, str], Good] = {}
+        self._held = HeldTransforms(leaves)  # the transforms accepted so far
         self._memo: dict[tuple[Sig, Sig], AlignmentLike] = {}
         #: (grids of a, grids of b, keep) -> (prior, result) of the last tracking of them.
         self._tracks: dict[tuple[Sig, Sig, bool], tuple[Pose2, AlignmentLike]] = {}
@@ -134,7 +133,8 @@ class PairFuser:
         sig_a, sig_b = self._sig(a), self._sig(b)
         memo = self._memo.get((sig_a, sig_b))
         # A global alignment of these very grids (a rebuild) is used as is, not tracked.
-        found = None if memo is not None and memo.accepted else self._prior_pair(a, b, True)
+        found = (None if memo is not None and memo.accepted
+                 else self._held.prior_pair(a, b, self.track_growth, True))
         if found is not None:
             ra, rb, rel = found
             t = self._reverify(a, b, a.members[ra] @ rel @ b.members[rb].inverse(),
@@ -147,10 +147,10 @@ class PairFuser:
                 self.tracked = True
                 return t
         res = self._aligned(sig_a, sig_b, a.grid, b.grid,
-                            self._prior(a, b, False, any_version=True))
+                            self._held.prior(a, b, self.track_growth, False, any_version=True))
         if res.accepted:
             t = res.transform
-            self._remember(a, b, t)
+            self._held.remember(a, b, t)
             self.stats.record(FusionDecision(
                 ids_a, ids_b, True, res.acceptance, res.overlap, "", "align"))
             return t
@@ -162,7 +162,7 @@ class PairFuser:
             t = self._fuse_members(a, b)
             if t is not None or self._waited:
                 return t
-        kept = self._prior(a, b, fresh_only=False)
+        kept = self._held.prior(a, b, self.track_growth, fresh_only=False)
         if kept is None:
             return None
         return self._reverify(a, b, kept, ids_a, ids_b, "kept-last-good", keep=True)
@@ -180,7 +180,7 @@ class PairFuser:
         pairs = [(ra, rb) for ra in order(a) for rb in order(b)][: self._member_pairs]
         for ra, rb in pairs:
             la, lb = self.leaves[ra], self.leaves[rb]
-            good = self.good.get((ra, rb))
+            good = self._held.good.get((ra, rb))
             res = self._aligned(((ra, la.version, Pose2()),), ((rb, lb.version, Pose2()),),
                                 la.grid, lb.grid, None if good is None else good.rel)
             if getattr(res, "pending", False):
@@ -195,7 +195,7 @@ class PairFuser:
                     self.stats.record(FusionDecision(
                         (ra,), (rb,), False, res.acceptance, res.overlap, why, "join-check"))
                     continue
-                self._remember(a, b, t)
+                self._held.remember(a, b, t)
                 return t
         return None
 
@@ -217,7 +217,7 @@ class PairFuser:
             self.stats.record(FusionDecision(ids_a, ids_b, ok, acc, ov,
                                               "" if ok else why, source))
         if ok and tracker is not None:
-            self._remember(a, b, t)
+            self._held.remember(a, b, t)
         return t if ok else None
 
     def _track(self, tracker: Tracker, key: tuple[Sig, Sig, bool], a: OccupancyGrid,
@@ -241,16 +241,6 @@ class PairFuser:
         self._tracks[key] = (prior, res)
         return res
 
-    def _remember(self, a: Component, b: Component, t: Pose2) -> None:
-        """Store robot-to-robot transforms implied by an accepted a<-b alignment."""
-        for ra, ta in a.members.items():
-            for rb, tb in b.members.items():
-                rel = ta.inverse() @ t @ tb  # rb's map frame -> ra's map frame
-                la, lb = self.leaves[ra], self.leaves[rb]
-                ka, kb = la.known, lb.known
-                self.good[(ra, rb)] = Good(rel, la.version, lb.version, ka, kb)
-                self.good[(rb, ra)] = Good(rel.inverse(), lb.version, la.version, kb, ka)
-
     def _track_members(self, a: Component, b: Component) -> Pose2 | None:
         """Re-verify earlier member-pair transforms on the robots' own maps (b into a).
 
@@ -259,7 +249,7 @@ class PairFuser:
         if self._tracker is None:
             return None
         size = {r: self.leaves[r].known for r in (*a.members, *b.members)}
-        pairs = sorted(self._prior_pairs(a, b, fresh_only=True),
+        pairs = sorted(self._held.prior_pairs(a, b, self.track_growth, fresh_only=True),
                        key=lambda p: (-size[p[0]] - size[p[1]], p[0], p[1]))
         for ra, rb, rel in pairs[: self._member_pairs]:
             la, lb = self.leaves[ra], self.leaves[rb]
@@ -269,52 +259,6 @@ class PairFuser:
                                               res.overlap, res.reason, "tracked-members"))
             if res.accepted:
                 t = a.members[ra] @ res.transform @ b.members[rb].inverse()
-                self._remember(a, b, t)
+                self._held.remember(a, b, t)
                 return t
         return None
-
-    def _prior(self, a: Component, b: Component, fresh_only: bool,
-               any_version: bool = False) -> Pose2 | None:
-        """A transform accepted earlier between a member of a and one of b (b into a);
-        ``any_version``: of whichever map versions."""
-        found = self._prior_pair(a, b, fresh_only, any_version)
-        if found is None:
-            return None
-        ra, rb, rel = found
-        return a.members[ra] @ rel @ b.members[rb].inverse()
-
-    def _prior_pair(self, a: Component, b: Component, fresh_only: bool,
-                    any_version: bool = False) -> tuple[str, str, Pose2] | None:
-        """The first of :meth:`_prior_pairs` (sorted by robot ids), or None."""
-        return next(iter(self._prior_pairs(a, b, fresh_only, any_version)), None)
-
-    def _prior_pairs(self, a: Component, b: Component, fresh_only: bool,
-                     any_version: bool = False) -> list[tuple[str, str, Pose2]]:
-        """``(ra, rb, rb's frame into ra's)`` accepted earlier.
-
-        For keeping a last good transform, only evidence from older map versions counts,
-        so that the same set of maps gives the same result whatever order they arrived
-        in. With ``fresh_only`` (tracking, history-dependent by nature and undone by
-        ``MergeTree.refresh``), any earlier evidence counts, if neither map has grown by more
-        than ``track_growth`` since. ``any_version``: every transform held (a refresh's
-        starting point for tracking).
-        """
-        if fresh_only and self.track_growth <= 1.0 and not any_version:
-            return []
-        out = []
-        for ra in sorted(a.members):
-            for rb in sorted(b.members):
-                good = self.good.get((ra, rb))
-                if good is None:
-                    continue
-                la, lb = self.leaves[ra], self.leaves[rb]
-                if not (fresh_only or any_version) and (good.va, good.vb) == (
-                        la.version, lb.version):
-                    continue  # (tracking is history-dependent anyway; refresh undoes it)
-                if fresh_only and (
-                    la.known > self.track_growth * good.known_a
-                    or lb.known > self.track_growth * good.known_b
-                ):
-                    continue
-                out.append((ra, rb, good.rel))
-        return out

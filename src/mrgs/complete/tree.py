@@ -43,6 +43,7 @@ import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
+from mrgs.complete.joins import join_sides
 from mrgs.complete.mosaic import render_mosaic
 from mrgs.complete.pairs import PairFuser
 from mrgs.complete.types import (
@@ -306,46 +307,7 @@ class MergeTree:
 
     def _join(self, left: tuple[Component, ...], right: tuple[Component, ...]
               ) -> tuple[Component, ...]:
-        """Fuse the components of two subtrees; pairs on the same side were tried below,
-        except against what the other side brought in (:meth:`_rejoin`)."""
-        lefts = sorted(left, key=_order)
-        rights = sorted(right, key=_order)
-        grown: set[int] = set()   # lefts that took in a right component
-        merged = True
-        while merged and lefts and rights:
-            merged = False
-            for i, a in enumerate(lefts):
-                for j, b in enumerate(rights):
-                    t = self._pairs.fuse(a, b)
-                    if t is not None:
-                        lefts[i] = self._combine(a, b, t)
-                        grown.add(i)
-                        del rights[j]
-                        merged = True
-                        break
-                if merged:
-                    break
-        lefts = self._rejoin(lefts, grown)
-        return tuple(sorted(lefts + rights, key=_order))
-
-    def _rejoin(self, lefts: list[Component], grown: set[int]) -> list[Component]:
-        """Left components apart, tried against the left ones that took in right
-        components: they were never tried against those right members."""
-        apart = [i for i in range(len(lefts)) if i not in grown]
-        merged = True
-        while merged and apart and grown:
-            merged = False
-            for i in sorted(grown):
-                for j in apart:
-                    t = self._pairs.fuse(lefts[i], lefts[j])
-                    if t is not None:
-                        lefts[i] = self._combine(lefts[i], lefts[j], t)
-                        apart.remove(j)
-                        merged = True
-                        break
-                if merged:
-                    break
-        return [c for k, c in enumerate(lefts) if k in grown or k in apart]
+        return join_sides(left, right, self._pairs.fuse, self._combine)
 
     def _combine(self, a: Component, b: Component, t: Pose2) -> Component:
         members = dict(a.members)
@@ -360,10 +322,6 @@ class MergeTree:
             resolution=self._leaves[frame].grid.resolution, frame_id=f"{frame}/map",
         )
         return Component(frame, members, grid)
-
-
-def _order(c: Component) -> tuple[int, str]:
-    return (-c.size, c.frame)
 
 
 def placed_sets(result: CompleteMap) -> Iterable[tuple[str, ...]]:

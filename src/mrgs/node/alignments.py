@@ -162,10 +162,9 @@ class AlignmentExchange:
         return self._align(a, b)
 
     def searcher(self) -> Aligner:
-        """The counted global search alone, without sharing (no :meth:`keyed`)."""
-        def search(a: OccupancyGrid, b: OccupancyGrid) -> AlignmentLike:
-            return self(a, b)
-        return search
+        """The counted global search alone, without sharing (a bound method has no
+        :meth:`keyed`)."""
+        return self.__call__
 
     def keyed(self, sig_a: Sig, sig_b: Sig, a: OccupancyGrid, b: OccupancyGrid,
               pure: bool, held: Pose2 | None = None) -> Outcome:
@@ -322,7 +321,6 @@ class AlignmentExchange:
                 return Outcome(res.transform, True, res.acceptance, res.overlap, "",
                                volatile=True)
         return None
-
 
     def _stable_track(self, h: bytes, a: OccupancyGrid, b: OccupancyGrid, held: Pose2
                       ) -> AlignmentLike | None:
