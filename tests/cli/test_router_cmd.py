@@ -8,13 +8,14 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from mrgs.transport import ZenohOptions, ZenohTransport
+
+from ..waiting import wait_until
 
 STOP_BOUND = 20.0
 
@@ -31,16 +32,19 @@ def router(*args: str) -> subprocess.Popen[str]:
 
 
 def read_status(path: Path, pred: Any, timeout: float = 30.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout
-    while True:
+    found: list[dict[str, Any]] = []
+
+    def matched() -> bool:
         try:
             doc: dict[str, Any] = json.loads(path.read_text())
-            if pred(doc):
-                return doc
         except (OSError, ValueError):
-            pass
-        assert time.monotonic() < deadline, f"status never matched: {path}"
-        time.sleep(0.1)
+            return False
+        if pred(doc):
+            found.append(doc)
+        return bool(found)
+
+    assert wait_until(matched, timeout), f"status never matched: {path}"
+    return found[0]
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP],

@@ -17,6 +17,8 @@ import pytest
 from mrgs.status import RobotStatus
 from mrgs.transport import ZenohOptions, ZenohTransport
 
+from ..waiting import wait_until
+
 #: Generous bound on a stop (the design budget is 2 s; the machine may be loaded).
 STOP_BOUND = 20.0
 
@@ -33,10 +35,7 @@ def _bag(i: int) -> str:
 
 def _wait(pred: object, timeout: float, what: str) -> None:
     assert callable(pred)
-    deadline = time.monotonic() + timeout
-    while not pred():
-        assert time.monotonic() < deadline, what
-        time.sleep(0.1)
+    assert wait_until(pred, timeout), what
 
 
 def _exit_within(proc: subprocess.Popen[bytes], bound: float) -> float:

@@ -12,7 +12,14 @@ from mrgs.complete.types import Component, Leaf
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 
-from .test_tree import FakeAlignment, Oracle, always_ok, make_team, world  # noqa: F401
+from .test_tree import (  # noqa: F401
+    FakeAlignment,
+    Oracle,
+    always_ok,
+    leaves_only,
+    make_team,
+    world,
+)
 
 
 def _leaves(maps: dict[str, OccupancyGrid]) -> dict[str, Leaf]:
@@ -58,18 +65,15 @@ def test_the_tree_skips_a_member_pair_whose_join_is_contradicted(
         world: OccupancyGrid) -> None:  # noqa: F811
     maps, truth = make_team(world, 4)
     oracle = Oracle(truth)
-    leaf_ids = {id(g) for g in maps.values()}
 
-    def aligner(x: OccupancyGrid, y: OccupancyGrid) -> FakeAlignment:
-        if id(x) not in leaf_ids or id(y) not in leaf_ids:
-            return FakeAlignment(Pose2(), False, 0.9, 0.5, "mosaics disagree")
+    def twin_of_r0_r2(x: OccupancyGrid, y: OccupancyGrid) -> FakeAlignment:
         got = oracle(x, y)
         names = {x.frame_id.split("/")[0], y.frame_id.split("/")[0]}
         if names == {"r0", "r2"}:  # the largest member pair is tried first: a wrong twin
             return FakeAlignment(got.transform @ _flip(y), True, 0.97, 0.6, "")
         return got
 
-    tree = MergeTree(aligner, always_ok)
+    tree = MergeTree(leaves_only(maps, twin_of_r0_r2), always_ok)
     tree.update_many(maps)
     result = tree.complete("r0")
     if result.unplaced:

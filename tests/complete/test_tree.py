@@ -8,6 +8,7 @@ map-fusion methods on real robot maps.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -89,6 +90,35 @@ class Oracle:
         if self.error is not None:
             t = t @ self.error
         return FakeAlignment(t, True, 0.99, 0.5, "")
+
+
+def leaves_only(maps: dict[str, OccupancyGrid],
+                inner: Callable[[OccupancyGrid, OccupancyGrid], FakeAlignment],
+                ) -> Callable[[OccupancyGrid, OccupancyGrid], FakeAlignment]:
+    """An aligner that rejects every pair of mosaics (as if they disagreed) and asks
+    ``inner`` about the robots' own maps."""
+    leaves = {id(g) for g in maps.values()}
+
+    def align(a: OccupancyGrid, b: OccupancyGrid) -> FakeAlignment:
+        if id(a) not in leaves or id(b) not in leaves:
+            return FakeAlignment(Pose2(), False, 0.95, 0.5, "acceptance 0.950 < 0.96")
+        return inner(a, b)
+    return align
+
+
+def recording_tracker(accept: bool,
+                      ) -> tuple[list[Pose2], Callable[[OccupancyGrid, OccupancyGrid, Pose2],
+                                                        FakeAlignment]]:
+    """A tracker that keeps each prior it is asked about and accepts it unchanged (or
+    rejects it)."""
+    calls: list[Pose2] = []
+
+    def tracker(a: OccupancyGrid, b: OccupancyGrid, prior: Pose2) -> FakeAlignment:
+        calls.append(prior)
+        if accept:
+            return FakeAlignment(prior, True, 0.97, 0.5, "")
+        return FakeAlignment(prior, False, 0.5, 0.1, "acceptance 0.500 < 0.96")
+    return calls, tracker
 
 
 def always_ok(a: OccupancyGrid, b: OccupancyGrid, t: Pose2) -> tuple[float, float]:
@@ -313,15 +343,7 @@ def test_refresh_realigns_everything_once(world: OccupancyGrid) -> None:
 
 def test_members_are_aligned_when_mosaics_disagree(world: OccupancyGrid) -> None:
     maps, truth = make_team(world, 4)
-    oracle = Oracle(truth)
-    leaves = {id(g) for g in maps.values()}
-
-    def no_mosaics(a: OccupancyGrid, b: OccupancyGrid) -> FakeAlignment:
-        if id(a) not in leaves or id(b) not in leaves:
-            return FakeAlignment(Pose2(), False, 0.95, 0.5, "acceptance 0.950 < 0.96")
-        return oracle(a, b)
-
-    tree = MergeTree(no_mosaics, always_ok)
+    tree = MergeTree(leaves_only(maps, Oracle(truth)), always_ok)
     tree.update_many(maps)
     assert tree.complete("r0").unplaced == ()
     assert any(d.source == "align-members" and d.accepted for d in tree.decisions)
@@ -412,12 +434,7 @@ def test_a_rebuild_of_the_same_versions_does_not_track_again(world: OccupancyGri
     same grids: the same transforms, no new tracker call."""
     maps, truth = make_team(world, 4)
     oracle = Oracle(truth)
-    calls: list[Pose2] = []
-
-    def tracker(a: OccupancyGrid, b: OccupancyGrid, prior: Pose2) -> FakeAlignment:
-        calls.append(prior)
-        return FakeAlignment(prior, True, 0.97, 0.5, "")
-
+    calls, tracker = recording_tracker(accept=True)
     tree = MergeTree(oracle, always_ok, track_growth=1.25, tracker=tracker)
     tree.update_many(maps)
     tree.update("r0", maps["r0"])      # a new version of r0: its path is tracked
@@ -436,12 +453,7 @@ def test_a_rebuild_of_the_same_versions_does_not_track_again(world: OccupancyGri
 def test_a_failed_tracking_is_reused_only_from_the_same_prior(world: OccupancyGrid) -> None:
     maps, truth = make_team(world, 2)
     oracle = Oracle(truth)
-    calls: list[Pose2] = []
-
-    def failing(a: OccupancyGrid, b: OccupancyGrid, prior: Pose2) -> FakeAlignment:
-        calls.append(prior)
-        return FakeAlignment(prior, False, 0.5, 0.1, "acceptance 0.500 < 0.96")
-
+    calls, failing = recording_tracker(accept=False)
     tree = MergeTree(oracle, always_ok, track_growth=1.25, tracker=failing)
     tree.update_many(maps)
     tree.update("r1", maps["r1"])   # tracking fails, the global search places r1

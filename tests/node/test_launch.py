@@ -23,6 +23,8 @@ from mrgs.node.launch import (
     write_key,
 )
 
+from ..waiting import wait_until
+
 LINUX = sys.platform.startswith("linux")
 
 #: A stand-in robot: arms the parent watch as ``mrgs robot`` does, then waits.
@@ -72,19 +74,12 @@ def _alive(pid: int) -> bool:
 
 
 def _wait_gone(pid: int, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if not _alive(pid):
-            return True
-        time.sleep(0.1)
-    return not _alive(pid)
+    return wait_until(lambda: not _alive(pid), timeout)
 
 
 def _wait_ready(log: Path, timeout: float = 60.0) -> None:
-    deadline = time.monotonic() + timeout
-    while "ready" not in log.read_text(errors="replace"):
-        assert time.monotonic() < deadline, log.read_text(errors="replace")
-        time.sleep(0.1)
+    assert wait_until(lambda: "ready" in log.read_text(errors="replace"), timeout), \
+        log.read_text(errors="replace")
 
 
 def test_key_file_is_private_and_random(tmp_path: Path) -> None:
@@ -120,8 +115,9 @@ def test_spawn_from_a_short_lived_thread_outlives_that_thread(tmp_path: Path) ->
     thread.start()
     thread.join()
     try:
-        time.sleep(1.0)   # the thread that asked is long gone
-        assert started[0].poll() is None, launcher.log_tail("r1")
+        # The thread that asked is long gone: the robot must still run a second later.
+        with pytest.raises(subprocess.TimeoutExpired):
+            started[0].wait(1.0)
     finally:
         launcher.stop(5)
     assert started[0].returncode == -signal.SIGTERM

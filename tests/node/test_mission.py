@@ -8,7 +8,6 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -17,6 +16,8 @@ from mrgs.cli.main import main
 from mrgs.errors import ConfigError
 from mrgs.node.mission import MissionConfig, RobotPlan, percentile, plan_mission, update_latencies
 from mrgs.status import RobotStatus
+
+from ..waiting import wait_until as _poll
 
 
 @pytest.mark.slow
@@ -96,15 +97,6 @@ def _robots_of(out: Path) -> list[int]:
                                                      for a in argv):
             pids.append(int(proc.name))
     return pids
-
-
-def _poll(pred: Callable[[], bool], timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while not pred():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.1)
-    return True
 
 
 @pytest.mark.slow

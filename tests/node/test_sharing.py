@@ -8,8 +8,6 @@ from __future__ import annotations
 import hashlib
 import hmac
 import threading
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -24,37 +22,14 @@ from mrgs.transport import MemoryHub
 from mrgs.wire import Endpoint
 from mrgs.wire.alignment import Member, SharedAlignment, pack_alignment
 
+from .test_robot import running, wait_for
+
 KEY = b"team-key-for-tests-0123456789abcdef"
 ROBOTS = [f"isr{i}" for i in (1, 2, 3)]
 
 
 def bag(i: int) -> str:
     return str(bundled_dir() / "bags" / f"isr_small__isr_small_gmapping__{i}.bag")
-
-
-@contextmanager
-def running(nodes: list[RobotNode]) -> Iterator[None]:
-    threads = [threading.Thread(target=n.run, daemon=True) for n in nodes]
-    for t in threads:
-        t.start()
-    try:
-        yield
-    finally:
-        for n in nodes:
-            n.stop()
-        for t in threads:
-            t.join(60)
-
-
-def wait_for(pred: Callable[[], bool], timeout: float) -> bool:
-    ev = threading.Event()
-    waited = 0.0
-    while waited < timeout:
-        if pred():
-            return True
-        ev.wait(0.2)
-        waited += 0.2
-    return pred()
 
 
 def team(hub: MemoryHub, out: Path, deadline: float) -> list[RobotNode]:

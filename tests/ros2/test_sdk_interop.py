@@ -10,6 +10,7 @@ and the team's tf back, which the SDK must decode cell for cell.
 
 from __future__ import annotations
 
+import contextlib
 import subprocess
 import sys
 import threading
@@ -29,6 +30,7 @@ from mrgs.io.mapfile import load_map
 from mrgs.io.rosmsg import StampedTransform
 from mrgs.status import RobotStatus
 
+from ..waiting import wait_until
 from .sdk import free_port, offline_sdk, open_router
 from .test_robot_e2e import bag, last_map
 
@@ -190,15 +192,14 @@ def test_both_directions_with_an_unmodified_robot_process(
                 if st is not None and st.pose is not None and st.complete is not None \
                         and st.complete.path and maps and dyn and static:
                     break
-                time.sleep(0.2)
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    proc.wait(0.2)   # its exit ends the wait early (asserted above)
             assert any("/mrgs/" in k for k in router.ros_tokens())   # mrgs' ROS 2 node
             proc.terminate()   # SIGTERM: the ROS 2 side leaves the graph, exit 0
             log = proc.communicate(timeout=30)[0].decode(errors="replace")
             assert proc.returncode == 0, log
-            deadline = time.monotonic() + 10
-            while [k for k in router.ros_tokens() if "/mrgs" in k]:
-                assert time.monotonic() < deadline, "mrgs' ROS 2 tokens outlived the process"
-                time.sleep(0.2)
+            assert wait_until(lambda: not [k for k in router.ros_tokens() if "/mrgs" in k],
+                              10, 0.2), "mrgs' ROS 2 tokens outlived the process"
         finally:
             stop.set()
             ticker.join(10)

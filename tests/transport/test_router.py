@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import socket
 import threading
-import time
 from collections.abc import Callable, Iterator
 
 import pytest
@@ -12,6 +11,8 @@ import pytest
 from mrgs.errors import TransportError
 from mrgs.transport import Sample, ZenohOptions, ZenohTransport, config_entries
 from mrgs.transport.router import ZenohRouter, router_options
+
+from ..waiting import wait_until
 
 
 def free_port() -> int:
@@ -25,12 +26,7 @@ def ep(port: int) -> str:
 
 
 def wait(pred: Callable[[], bool], timeout: float = 20.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while not pred():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True
+    return wait_until(pred, timeout, 0.05)
 
 
 def test_router_options_are_router_mode_without_multicast() -> None:
