@@ -192,6 +192,9 @@ def test_bad_files(tmp_path: Path) -> None:
     y.write_text("image: [unclosed\n")
     with pytest.raises(MapFileError, match="invalid YAML"):
         load_map(y)
+    y.write_bytes(b"P5\n4 4\n255\n" + bytes(range(200, 216)))   # the image given as YAML
+    with pytest.raises(MapFileError, match="not a map YAML"):
+        load_map(y)
     (tmp_path / "m.pgm").write_bytes(b"P5\n4 4\n255\n" + bytes(10))
     y = tmp_path / "trunc.yaml"
     y.write_text("".join(f"{k}: {v}\n" for k, v in GOOD.items()))

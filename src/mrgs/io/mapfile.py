@@ -147,7 +147,10 @@ def read_map_yaml(yaml_path: str | Path) -> MapMetadata:
         doc = yaml.safe_load(path.read_text())
     except FileNotFoundError:
         raise MapFileError(f"{name}: map YAML file does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError:
+        raise MapFileError(f"{name}: not a map YAML (binary data; give the .yaml that names "
+                           "the image, not the image)") from None
+    except OSError as exc:
         raise MapFileError(f"{name}: cannot read map YAML: {exc}") from None
     except yaml.YAMLError as exc:
         raise MapFileError(f"{name}: invalid YAML: {exc}") from None
