@@ -57,20 +57,6 @@ def _times_conj(a: F32, b: F32) -> F32:
     return np.asarray(cv2.mulSpectrums(a, b, 0, conjB=True), np.float32)
 
 
-def fast_len(n: int) -> int:
-    """Smallest 5-smooth integer (``2^a 3^b 5^c``) ``>= n``: a fast FFT length."""
-    best = 1 << max(n - 1, 0).bit_length()
-    p5 = 1
-    while p5 < best:
-        p35 = p5
-        while p35 < best:
-            q = p35 << max(0, math.ceil(math.log2(n / p35)))
-            best = min(best, q)
-            p35 *= 3
-        p5 *= 5
-    return best
-
-
 @dataclass(frozen=True)
 class Shift:
     """A correlation peak: pixel transform (coarse B pixels into coarse A pixels), score."""
@@ -120,7 +106,8 @@ class TranslationSearch:
         self.side = math.ceil(math.hypot(hb, wb)) + 2
         ha, wa = occ_a.shape
         self.a_shape = (ha, wa)
-        self.shape = (fast_len(ha + self.side - 1), fast_len(wa + self.side - 1))
+        self.shape = (cv2.getOptimalDFTSize(ha + self.side - 1),  # 2^a 3^b 5^c
+                      cv2.getOptimalDFTSize(wa + self.side - 1))
         a_occ = occ_a.astype(np.float32)
         a_dil = cv2.dilate(a_occ, np.ones((3, 3), np.uint8))
         fa_dil = _spectrum(a_dil, self.shape)
