@@ -283,3 +283,84 @@ def test_a_live_pair_tracks_its_held_transform_rather_than_wait_for_the_owner(
     assert ex.counts["held_tracked"] == 1 and ex.counts["global"] == 1
     assert tree.tracked, "a refresh will replace it"
     assert_truth(tree, truth)
+
+
+@pytest.fixture(scope="module")
+def three(crops: tuple[dict[str, OccupancyGrid], dict[str, Pose2]]
+          ) -> dict[str, OccupancyGrid]:
+    """r0 and r1: the two halves of one crop (no overlap); r2: its middle (overlaps both)."""
+    maps, _ = crops
+    g = maps["r0"]
+    h, w = g.shape
+    return {"r0": g.window(CellBounds(0, h, 0, w // 2)),
+            "r1": g.window(CellBounds(0, h, w // 2, w)),
+            "r2": g.window(CellBounds(0, h, w // 4, 3 * w // 4))}
+
+
+def test_pairs_blocked_behind_a_waiting_pair_are_searched_by_their_owner_meanwhile(
+        three: dict[str, OccupancyGrid]) -> None:
+    """r2's build waits for r0's search of (r0, r1), which blocks the top pairs (r0, r2)
+    and (r1, r2); r2 owns both and searches them after the round instead of one round
+    trip at a time. Its next build uses them without searching again, and the three
+    trees end with the same complete map."""
+    team = Team(["r0", "r1", "r2"])
+    ex = team.ex["r2"]
+    assert ex.membership.owner(pair_key(["r0"], ["r1"])) == "r0"
+    assert {ex.membership.owner(pair_key([r], ["r2"])) for r in ("r0", "r1")} == {"r2"}
+    assert team.build("r2", three)              # waits for r0's search of (r0, r1)
+    assert ex.counts["global"] == 0
+    assert ex.speculate(lambda: False) == 2     # the blocked pairs it owns
+    assert ex.counts["speculative"] == 2 and ex.counts["published"] == 2
+    assert ex.speculate(lambda: False) == 0     # nothing twice
+    settle(team, {"r2"} | {r for r in ("r0", "r1") if team.build(r, three)}, pure=False)
+    assert ex.counts["own_reused"] >= 1
+    waiting = set()
+    for r in ("r0", "r1", "r2"):                # the quiet-time refresh
+        team.ex[r].begin_round()
+        team.trees[r].refresh()
+        if team.ex[r].end_round():
+            waiting.add(r)
+    settle(team, waiting, pure=True)
+    results = [team.trees[r].complete("r0") for r in ("r0", "r1", "r2")]
+    assert all(c.unplaced == () for c in results)
+    assert results[0].transforms == results[1].transforms == results[2].transforms
+    searches = sum(team.ex[r].counts["global"] for r in ("r0", "r1", "r2"))
+    assert searches == len({body.grids for _, body in team.sent}), "each pair once"
+
+
+def settle(team: Team, waiting: set[str], pure: bool) -> None:
+    """Speculate, then build again (as the fusion worker does), until nothing waits."""
+    for _ in range(5):
+        for r in sorted(waiting):
+            team.ex[r].speculate(lambda: False)
+        again = set()
+        for r in sorted(waiting):
+            team.ex[r].begin_round()
+            team.trees[r].retry(team.ex[r].waiting_robots(), pure)
+            if team.ex[r].end_round():
+                again.add(r)
+        waiting = again
+    assert not waiting
+
+
+def test_speculation_stops_when_interrupted(three: dict[str, OccupancyGrid]) -> None:
+    team = Team(["r0", "r1", "r2"])
+    ex = team.ex["r2"]
+    assert team.build("r2", three)
+    assert ex.speculate(lambda: True) == 0      # a teammate's result came: build first
+    assert ex.counts["global"] == 0
+
+
+def test_patience_grows_with_the_builds_here() -> None:
+    """Builds that take long here (a loaded machine) make the owner's wait longer."""
+    now = [0.0]
+    ex = AlignmentExchange("r0", align, track, deadline=5.0, clock=lambda: now[0])
+    assert ex.patience() == 5.0
+    ex.begin_round()
+    now[0] += 1.0
+    ex.end_round()
+    assert ex.patience() == 5.0                 # a 1 s build: the deadline holds
+    ex.begin_round()
+    now[0] += 4.0
+    ex.end_round()
+    assert ex.patience() == pytest.approx(12.0)  # 3 x the longest recent build

@@ -73,6 +73,9 @@ class FakeRounds:
     def next_deadline(self) -> float | None:
         return time.monotonic()   # the waiting pair is due at once
 
+    def speculate(self, interrupted: Callable[[], bool]) -> int:
+        return 0
+
 
 def test_a_refresh_that_waits_keeps_the_last_complete_map_until_it_completes() -> None:
     tree = FakeTree()

@@ -72,7 +72,8 @@ class ScaleConfig:
     poll: float = 2.0
     fusers: int | None = None  # robots that fuse (the first ones); None: every robot
     share_deadline: float | None = None  # the nodes' (0: no shared alignments); None: default
-    out: Path = Path("/tmp/mrgs-scale")
+    out: Path | None = None    # robots' output folders (None: no files written)
+    progress: float = 30.0     # seconds between progress lines (0: none)
 
 
 @dataclass(frozen=True)
@@ -144,7 +145,7 @@ def _read(log: Path) -> Any:
     return read_scans(log)
 
 
-def _nodes(scans: Any, n: int, cfg: ScaleConfig, folder: Path, gate: threading.Event,
+def _nodes(scans: Any, n: int, cfg: ScaleConfig, folder: Path | None, gate: threading.Event,
            abort: threading.Event) -> tuple[list[Any], dict[str, Any]]:
     """The n robot nodes over one hub, and what was run."""
     from mrgs.dam import DamPolicy
@@ -164,7 +165,8 @@ def _nodes(scans: Any, n: int, cfg: ScaleConfig, folder: Path, gate: threading.E
     for i, r in enumerate(runs):
         mode = "distributed" if i < fusers else "mapper"
         nc = NodeConfig(robot_id=r.name, team="scale", key=key, mode=mode,
-                        out=folder / r.name, speed=0.0, dam=DamPolicy.every_map(),
+                        out=None if folder is None else folder / r.name, speed=0.0,
+                        dam=DamPolicy.every_map(),
                         write_interval=2.0, **_sharing(cfg))
         first = float(r.scans.stamps[min(every, len(r.scans)) - 1])
         span = float(r.scans.stamps[-1]) - first
@@ -221,9 +223,13 @@ def _watch(nodes: list[Any], cfg: ScaleConfig, gate: threading.Event, t0: float
     startup: Tally | None = None
     moments: dict[str, float] = {}
     wait = threading.Event()
+    said = 0.0
     while True:
         statuses = {n.cfg.robot_id: n.status() for n in nodes}
         now = time.monotonic() - t0
+        if cfg.progress > 0 and now - said >= cfg.progress:
+            said = now
+            print(progress_line(now, statuses), flush=True)
         if startup is None and _formed(nodes, statuses):
             startup, moments["startup_s"] = tally(statuses), now
             gate.set()
@@ -234,6 +240,17 @@ def _watch(nodes: list[Any], cfg: ScaleConfig, gate: threading.Event, t0: float
         if (ok and gate.is_set()) or now > cfg.timeout:
             return ok, why, statuses, startup, moments
         wait.wait(cfg.poll)
+
+
+def progress_line(now: float, statuses: dict[str, Any]) -> str:
+    """One line on a running team: time, robots placed, maps and merge work so far."""
+    t = tally(statuses)
+    placed = [len(s.complete.placed) if s.complete is not None else 0
+              for s in statuses.values()]
+    n = len(statuses)
+    done = sum(p == n for p in placed)
+    return (f"  {now:6.0f} s: {done}/{n} robots place all (fewest placed {min(placed)}), "
+            f"{t.updates} maps, {t.alignments} searches, {t.trackings} trackings")
 
 
 def _per(a: float, b: float) -> float | None:
@@ -262,6 +279,7 @@ def _figures(n: int, fusers: int, statuses: dict[str, Any], startup: Tally | Non
         "team_global_alignments_per_update": _per(end.alignments * n / fusers, end.updates),
         "team_trackings_per_update": _per(end.trackings * n / fusers, end.updates),
         "global_alignments": end.alignments, "trackings": end.trackings,
+        "alignment_counts": _counts(sts),
         "log2_n": math.log2(n),
     }
     if startup is not None:
@@ -282,6 +300,16 @@ def _figures(n: int, fusers: int, statuses: dict[str, Any], startup: Tally | Non
     return out
 
 
+def _counts(sts: list[Any]) -> dict[str, int]:
+    """The shared-alignment counters summed over the team (searches run here, fallbacks
+    after the patience, speculative searches, teammates' results verified, ...)."""
+    total: dict[str, int] = {}
+    for s in sts:
+        for k, v in (getattr(s, "alignments", None) or {}).items():
+            total[k] = total.get(k, 0) + int(v)
+    return dict(sorted(total.items()))
+
+
 def _mean(values: list[float | None]) -> float | None:
     vals = [v for v in values if v is not None]
     return sum(vals) / len(vals) if vals else None
@@ -289,8 +317,9 @@ def _mean(values: list[float | None]) -> float | None:
 
 def run_team(scans: Any, n: int, cfg: ScaleConfig) -> dict[str, Any]:
     """Run one team of ``n`` robots until it converges or times out; its figures."""
-    folder = cfg.out / f"n{n}"
-    shutil.rmtree(folder, ignore_errors=True)
+    folder = None if cfg.out is None else cfg.out / f"n{n}"
+    if folder is not None:
+        shutil.rmtree(folder, ignore_errors=True)
     gate, abort = threading.Event(), threading.Event()
     nodes, info = _nodes(scans, n, cfg, folder, gate, abort)
     threads = [threading.Thread(target=nd.run, name=f"robot-{nd.cfg.robot_id}", daemon=True)
@@ -338,8 +367,9 @@ def register(sub: Any) -> None:
     p.add_argument("--fusers", type=int,
                    help="only the first K robots fuse, the others only map (default: all; "
                         "needs --share-deadline 0)")
-    p.add_argument("--out", type=Path, default=Path("/tmp/mrgs-scale"),
-                   help="robots' output folders")
+    p.add_argument("--out", type=Path,
+                   help="robots' output folders (default: none; every robot rewrites its "
+                        "status.json at the pose rate, which costs a large team's CPU)")
     p.add_argument("--json", type=Path, help="write the results as JSON")
     p.add_argument("--plot", type=Path, help="write a plot of cost against n (PNG)")
     p.set_defaults(func=_run)

@@ -53,6 +53,8 @@ class PairFuser:
         self._tracks: dict[tuple[Sig, Sig, bool], tuple[Pose2, AlignmentLike]] = {}
         # (ids of a, ids of b) -> known cells of each side when their fusion first failed
         self._failed: dict[tuple[tuple[str, ...], tuple[str, ...]], tuple[int, int]] = {}
+        #: (grids of a, grids of b, member pair, transform) -> the join check's verdict.
+        self._checks: dict[tuple[Sig, Sig, tuple[str, str], Pose2], str] = {}
         #: Whether a result since the last :meth:`reset` depends on history.
         self.tracked = False
         #: A refresh (set by the tree): global alignments may be tracked from held ones.
@@ -65,6 +67,8 @@ class PairFuser:
         self._memo = {k: v for k, v in self._memo.items()
                       if all((r, ver) in current for side in k for r, ver, _ in side)}
         self._tracks = {k: v for k, v in self._tracks.items()
+                        if all((r, ver) in current for side in k[:2] for r, ver, _ in side)}
+        self._checks = {k: v for k, v in self._checks.items()
                         if all((r, ver) in current for side in k[:2] for r, ver, _ in side)}
 
     def fuse(self, a: Component, b: Component) -> Pose2 | None:
@@ -190,7 +194,7 @@ class PairFuser:
                 res.reason, "align-members"))
             if res.accepted:
                 t = a.members[ra] @ res.transform @ b.members[rb].inverse()
-                why = contradiction(self.leaves, a, b, t, (ra, rb))
+                why = self._contradiction(a, b, t, (ra, rb))
                 if why:
                     self.stats.record(FusionDecision(
                         (ra,), (rb,), False, res.acceptance, res.overlap, why, "join-check"))
@@ -198,6 +202,16 @@ class PairFuser:
                 self._held.remember(a, b, t)
                 return t
         return None
+
+    def _contradiction(self, a: Component, b: Component, t: Pose2, used: tuple[str, str]
+                       ) -> str:
+        """:func:`contradiction`, once per pair of grids, member pair and transform (a
+        round built again asks the same)."""
+        key = (self._sig(a), self._sig(b), used, t)
+        why = self._checks.get(key)
+        if why is None:
+            why = self._checks[key] = contradiction(self.leaves, a, b, t, used)
+        return why
 
     def _reverify(self, a: Component, b: Component, prior: Pose2, ids_a: tuple[str, ...],
                   ids_b: tuple[str, ...], source: str, keep: bool = False

@@ -40,6 +40,7 @@ Design, and how it goes beyond the seed:
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
@@ -69,6 +70,10 @@ __all__ = [
     "MergeTree",
     "fusion_bound",
 ]
+
+
+#: Cells of rendered mosaics kept for reuse (int8: bytes), at most.
+_RENDER_CELLS = 64_000_000
 
 
 def fusion_bound(n: int) -> int:
@@ -136,6 +141,9 @@ class MergeTree:
         self._pairs = PairFuser(self._leaves, self._stats, aligner, scorer, keep_acceptance,
                                 keep_overlap, track_growth, tracker, keeper, member_pairs)
         self._root: tuple[Component, ...] = ()
+        self._renders: OrderedDict[tuple[str, tuple[tuple[str, int, Pose2], ...]],
+                                   OccupancyGrid] = OrderedDict()
+        self._render_cells = 0
 
     @property
     def robots(self) -> tuple[str, ...]:
@@ -266,11 +274,7 @@ class MergeTree:
         comp = next(c for c in self._root if ref in c.members)
         to_ref = comp.members[ref].inverse()
         transforms = {r: to_ref @ t for r, t in sorted(comp.members.items())}
-        ids = sorted(transforms)
-        grid = render_mosaic(
-            [self._leaves[r].grid for r in ids], [transforms[r] for r in ids],
-            resolution=self._leaves[ref].grid.resolution, frame_id=f"{ref}/map",
-        )
+        grid = self._render(transforms, ref)
         unplaced = tuple(sorted(r for r in self._leaves if r not in transforms))
         comps = tuple(sorted(tuple(sorted(c.members)) for c in self._root))
         return CompleteMap(ref, grid, transforms, unplaced, comps)
@@ -285,6 +289,8 @@ class MergeTree:
         live: dict[NodeKey, tuple[Component, ...]] = {}
         self._root = self._node(ids, live) if ids else ()
         self._cache = {k: v for k, v in (self._cache | live).items() if current.issuperset(k)}
+        for k in [k for k in self._renders if not current.issuperset(m[:2] for m in k[1])]:
+            self._render_cells -= self._renders.pop(k).data.size
         n = self._stats.fusions_total - before
         self._stats.fusions_last_update = n
         return n
@@ -316,12 +322,29 @@ class MergeTree:
         frame = min(members)
         to_frame = members[frame].inverse()
         members = {r: to_frame @ m for r, m in sorted(members.items())}
-        ids = list(members)
+        return Component(frame, members, self._render(members, frame))
+
+    def _render(self, members: Mapping[str, Pose2], frame: str) -> OccupancyGrid:
+        """The members' original maps rendered in ``frame``'s map frame, once per set of
+        map versions and placements: a build again (a teammate's result came, a robot
+        waits) combines the same components and must not render them again."""
+        key = (frame, tuple((r, self._leaves[r].version, members[r]) for r in sorted(members)))
+        grid = self._renders.get(key)
+        if grid is not None:
+            self._renders.move_to_end(key)
+            return grid
+        ids = sorted(members)
         grid = render_mosaic(
             [self._leaves[r].grid for r in ids], [members[r] for r in ids],
             resolution=self._leaves[frame].grid.resolution, frame_id=f"{frame}/map",
         )
-        return Component(frame, members, grid)
+        grid.data.setflags(write=False)   # shared by every component and result using it
+        self._renders[key] = grid
+        self._render_cells += grid.data.size
+        while self._render_cells > _RENDER_CELLS and len(self._renders) > 1:
+            _, old = self._renders.popitem(last=False)
+            self._render_cells -= old.data.size
+        return grid
 
 
 def placed_sets(result: CompleteMap) -> Iterable[tuple[str, ...]]:

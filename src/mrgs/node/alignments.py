@@ -25,8 +25,21 @@ refresh, whose result may depend on the grids only). For a pair of grids:
    them). Every tracking runs once per pair of grids and start (a rebuild reuses it).
 4. Otherwise the pair *waits*: the tree leaves it apart this round and the fusion worker
    builds again when a shared alignment arrives. Pairs involving a robot that waits are
-   not searched in the same round (their result would be discarded). When the owner has
-   sent nothing for the pair within ``deadline`` seconds, or leaves, this robot searches.
+   not searched in the same round (their result might be discarded), but the pairs of
+   them that this robot owns are searched *after* the round (:meth:`speculate`), before
+   it sleeps until a result comes: teammates' builds are blocked at the same places, so
+   otherwise each pair would be asked only once every pair before it in the build had
+   been answered, one round trip at a time (at 64 robots, the start-up's 2,000 pairs
+   took hours in lock-step). A speculative result is published and kept here as any
+   other search; when a lower pair is accepted after all, it is simply not needed.
+   When the owner has sent nothing for a pair within the *patience*, or leaves, this
+   robot searches.
+
+The patience is ``deadline`` seconds, or :data:`ROUNDS_PATIENCE` times the longest of this
+robot's last builds if that is longer: an owner's result comes within a build or two of
+its own, and builds take as long there as here (the same maps, the same kind of
+machine). On a loaded machine a fixed deadline would make every robot search pairs
+whose owners are still busy, and the duplicated work would load it further.
 """
 
 from __future__ import annotations
@@ -34,7 +47,8 @@ from __future__ import annotations
 import struct
 import threading
 import time
-from collections import Counter, OrderedDict
+import weakref
+from collections import Counter, OrderedDict, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TypeVar
@@ -50,7 +64,7 @@ from mrgs.node.book import untree_version
 from mrgs.wire.alignment import Member, SharedAlignment
 from mrgs.wire.compact import quantize
 
-__all__ = ["AlignmentExchange", "Outcome", "grids_hash"]
+__all__ = ["ROUNDS_PATIENCE", "AlignmentExchange", "Outcome", "grids_hash"]
 
 _GEOMETRY = struct.Struct("<IIdddd")
 K = TypeVar("K")
@@ -59,6 +73,9 @@ Pair = tuple[tuple[str, ...], tuple[str, ...]]
 #: A shared transform is used only if ICP from it moves it less than this (cells, rad).
 _NEAR_CELLS = 2.0
 _NEAR_RAD = 0.0175
+#: The patience is at least this many times the longest of the last builds here.
+ROUNDS_PATIENCE = 3.0
+_ROUNDS_KEPT = 8
 
 
 @dataclass(frozen=True)
@@ -80,13 +97,32 @@ class Outcome:
 
 
 def grids_hash(a: OccupancyGrid, b: OccupancyGrid) -> bytes:
-    """XXH3-64 of two grids' geometry and cells: what a global alignment is a function of."""
-    h = xxhash.xxh3_64()
-    for g in (a, b):
-        o = g.origin
-        h.update(_GEOMETRY.pack(g.width, g.height, g.resolution, o.x, o.y, o.theta))
-        h.update(np.ascontiguousarray(g.data, dtype=np.int8).data)
-    return h.digest()
+    """XXH3-64 of both grids' XXH3-128 digests of geometry and cells: what a global
+    alignment is a function of."""
+    return xxhash.xxh3_64_digest(grid_digest(a) + grid_digest(b))
+
+
+_DIGESTS: weakref.WeakKeyDictionary[OccupancyGrid, bytes] = weakref.WeakKeyDictionary()
+_DIGESTS_LOCK = threading.Lock()
+
+
+def grid_digest(g: OccupancyGrid) -> bytes:
+    """XXH3-128 of one grid's geometry and cells; remembered while a read-only grid lives
+    (maps held and rendered mosaics are: a build asks for the same grids again and again)."""
+    frozen = not g.data.flags.writeable
+    if frozen:
+        with _DIGESTS_LOCK:
+            hit = _DIGESTS.get(g)
+        if hit is not None:
+            return hit
+    o = g.origin
+    h = xxhash.xxh3_128(_GEOMETRY.pack(g.width, g.height, g.resolution, o.x, o.y, o.theta))
+    h.update(np.ascontiguousarray(g.data, dtype=np.int8).data)
+    digest = h.digest()
+    if frozen:
+        with _DIGESTS_LOCK:
+            _DIGESTS[g] = digest
+    return digest
 
 
 def _members(sig: Sig) -> tuple[Member, ...]:
@@ -109,7 +145,8 @@ class AlignmentExchange:
         tracker: ICP plus verification from a known transform (the tree's tracker).
         publish: Sends a shared alignment to the team (``None``: nothing is sent).
         reject: Counts a rejected message by reason (the team's rejection table).
-        deadline: Seconds to wait for a pair's owner before searching here.
+        deadline: Seconds to wait for a pair's owner before searching here, at least
+            (see the patience in the module docstring).
         clock: Monotonic clock.
         max_hints: Shared alignments remembered (oldest forgotten first).
     """
@@ -135,6 +172,15 @@ class AlignmentExchange:
         self._seen: set[bytes] = set()            # pair keys waiting this round
         self._blocked: set[str] = set()           # robots of pairs waiting this round
         self._last_blocked: frozenset[str] = frozenset()
+        self._round_start: float | None = None
+        self._fell_back: OrderedDict[bytes, None] = OrderedDict()  # pair keys searched late
+        #: Searches run here (grids hash -> members of both sides, outcome).
+        self._own: OrderedDict[bytes, tuple[tuple[tuple[Member, ...], ...], Outcome]] = \
+            OrderedDict()
+        #: Pairs this robot owns that were blocked this round (searched by speculate()).
+        self._later: OrderedDict[bytes, tuple[Sig, Sig, OccupancyGrid, OccupancyGrid,
+                                              Pose2 | None]] = OrderedDict()
+        self._round_walls: deque[float] = deque(maxlen=_ROUNDS_KEPT)
         #: (grids hash, prior) -> tracking of a teammate's transform on those grids.
         self._tracks: OrderedDict[tuple[bytes, Pose2], AlignmentLike] = OrderedDict()
 
@@ -174,16 +220,23 @@ class AlignmentExchange:
         tracked instead of waiting for the owner's search."""
         ids_a, ids_b = tuple(r for r, _, _ in sig_a), tuple(r for r, _, _ in sig_b)
         h = grids_hash(a, b)
+        sides = (_members(sig_a), _members(sig_b))
         with self._lock:
             hint = self._exact.get(h)
-        if hint is not None and (hint[1].a, hint[1].b) == (_members(sig_a), _members(sig_b)):
+            mine = self._own.get(h)
+        if mine is not None and mine[0] == sides:
+            self.counts["own_reused"] += 1
+            return mine[1]
+        if hint is not None and (hint[1].a, hint[1].b) == sides:
             out = self._use_exact(hint[0], hint[1], a, b)
             return out if out is not None else self._search(
                 sig_a, sig_b, a, b, h, "fallback", held if pure else None)
-        if self._blocked & {*ids_a, *ids_b}:
-            return self._wait(None, ids_a, ids_b, "waits for a lower pair")
         key = pair_key(ids_a, ids_b)
         who = self.membership.owner(key)
+        if self._blocked & {*ids_a, *ids_b}:
+            if who == self.me:
+                self._later[h] = (sig_a, sig_b, a, b, held if pure else None)
+            return self._wait(None, ids_a, ids_b, "waits for a lower pair")
         if who == self.me:
             return self._search(sig_a, sig_b, a, b, h, "", held if pure else None)
         if not pure:
@@ -193,7 +246,7 @@ class AlignmentExchange:
         now = self._clock()
         with self._lock:
             since = self._waiting.setdefault(key, now)
-            late = now - since >= self.deadline
+            late = now - since >= self.patience()
             if late:
                 del self._waiting[key]
         if late:
@@ -205,6 +258,8 @@ class AlignmentExchange:
         with self._lock:
             self._seen.clear()
         self._blocked = set()
+        self._later.clear()
+        self._round_start = self._clock()
 
     def waiting_robots(self) -> frozenset[str]:
         """The robots of the pairs that waited in the last build that ended."""
@@ -214,6 +269,9 @@ class AlignmentExchange:
         """The build ended; True if a pair waits (forgets pairs the build did not need)."""
         self._last_blocked = frozenset(self._blocked)
         with self._lock:
+            if self._round_start is not None:
+                self._round_walls.append(self._clock() - self._round_start)
+                self._round_start = None
             for key in [k for k in self._waiting if k not in self._seen]:
                 del self._waiting[key]
             return bool(self._seen)
@@ -222,7 +280,27 @@ class AlignmentExchange:
         """When the earliest waiting pair is searched here (monotonic), if any waits."""
         with self._lock:
             since = min(self._waiting.values(), default=None)
-        return None if since is None else since + self.deadline
+            return None if since is None else since + self.patience()
+
+    def speculate(self, interrupted: Callable[[], bool]) -> int:
+        """Search the pairs this robot owns that the last build left blocked (see the
+        module docstring), one at a time until ``interrupted()``; how many were run."""
+        done = 0
+        while self._later and not interrupted():
+            h, (sig_a, sig_b, a, b, held) = self._later.popitem(last=False)
+            with self._lock:
+                if h in self._own or h in self._exact:
+                    continue
+            self._search(sig_a, sig_b, a, b, h, "speculative", held)
+            done += 1
+        self._later.clear()
+        return done
+
+    def patience(self) -> float:
+        """Seconds a pair waits for its owner: ``deadline``, or longer when this robot's
+        builds are slow (see the module docstring)."""
+        longest = max(self._round_walls, default=0.0)
+        return max(self.deadline, ROUNDS_PATIENCE * longest)
 
     # ------------------------------------------------------------ the team's side
 
@@ -242,6 +320,8 @@ class AlignmentExchange:
             key = pair_key(ids_a, ids_b)
             self._waiting.pop(key, None)
             waits = key in self._seen
+            if self._fell_back.pop(key, 0) is None:   # the owner came after all
+                self.counts["fallback_duplicated"] += 1
         if waits and self.on_change is not None:
             self.on_change()
 
@@ -273,13 +353,21 @@ class AlignmentExchange:
             self.counts["global"] += 1
         if why:
             self.counts[why] += 1
+        if why == "fallback":
+            ids = (tuple(r for r, _, _ in sig_a), tuple(r for r, _, _ in sig_b))
+            with self._lock:
+                _lru_put(self._fell_back, pair_key(*ids), None, self._max)
         t = quantize(res.transform)
         margin = float(getattr(res, "margin", 1.0))
+        sides = (_members(sig_a), _members(sig_b))
         if self._publish is not None:
-            self._publish(SharedAlignment(h, _members(sig_a), _members(sig_b), t,
-                                          res.accepted, res.acceptance, res.overlap, margin))
+            self._publish(SharedAlignment(h, *sides, t, res.accepted, res.acceptance,
+                                          res.overlap, margin))
             self.counts["published"] += 1
-        return Outcome(t, res.accepted, res.acceptance, res.overlap, res.reason, margin)
+        out = Outcome(t, res.accepted, res.acceptance, res.overlap, res.reason, margin)
+        with self._lock:
+            _lru_put(self._own, h, (sides, out), self._max)
+        return out
 
     def _use_exact(self, sender: str, body: SharedAlignment, a: OccupancyGrid,
                    b: OccupancyGrid) -> Outcome | None:

@@ -45,6 +45,7 @@ class Rounds(Protocol):
     def end_round(self) -> bool: ...
     def waiting_robots(self) -> frozenset[str]: ...
     def next_deadline(self) -> float | None: ...
+    def speculate(self, interrupted: Callable[[], bool]) -> int: ...
 
     @property
     def deadline(self) -> float: ...
@@ -59,7 +60,8 @@ class FusionWorker:
         on_result: Called on the worker thread with every new :class:`FusionResult`.
         refresh_after: Quiet seconds before a refresh with full alignments.
         rounds: Shared alignments: a build whose pairs wait for teammates is built again
-            when one of their alignments arrives or a deadline passes.
+            when one of their alignments arrives or a deadline passes; meanwhile the
+            pairs this robot owns that the build left blocked are searched.
     """
 
     def __init__(self, tree: MergeTree, reference: str | None,
@@ -203,6 +205,13 @@ class FusionWorker:
                 self._waiting = waiting
         if not (pure and waiting and self._shown):
             self._emit(fusions, before)
+        if waiting and self._rounds is not None:   # owned pairs the build left blocked
+            self._rounds.speculate(self._interrupted)
+
+    def _interrupted(self) -> bool:
+        """A map, a teammate's result or a stop came: speculative searches wait."""
+        with self._cond:
+            return bool(self._pending) or self._poked or self._stop
 
     def _refresh(self) -> int:
         """The stream has been quiet: recompute with full alignments (order independent)."""

@@ -118,14 +118,24 @@ class MapReceiver:
         self.pose: Pose2 | None = None
         self.pose_stamp = -float("inf")
         self._last_request = -float("inf")
+        self._grid: tuple[tuple[object, object, float], OccupancyGrid] | None = None
 
     @property
     def map(self) -> OccupancyGrid | None:
-        """The last good map (kept through rejections, gaps and sender restarts)."""
+        """The last good map (kept through rejections, gaps and sender restarts).
+
+        Built once per map held (its cells are read-only): a status report of a large
+        team reads every teammate's map and must not scan every grid each time."""
         if self.info is None or self.cells is None:
             return None
-        return OccupancyGrid(self.cells, self.info.resolution, self.info.origin,
+        key = (self.cells, self.info, self.stamp)
+        if self._grid is not None and self._grid[0][0] is key[0] and \
+                self._grid[0][1] is key[1] and self._grid[0][2] == key[2]:
+            return self._grid[1]
+        grid = OccupancyGrid(self.cells, self.info.resolution, self.info.origin,
                              stamp=self.stamp)
+        self._grid = (key, grid)
+        return grid
 
     def held(self) -> HeldMap | None:
         """The map held, as it was verified (``None`` before the first)."""
