@@ -364,3 +364,23 @@ def test_patience_grows_with_the_builds_here() -> None:
     now[0] += 4.0
     ex.end_round()
     assert ex.patience() == pytest.approx(12.0)  # 3 x the longest recent build
+
+
+def test_a_robots_pair_hashes_are_the_grids_hash_and_follow_the_cells(
+        crops: tuple[dict[str, OccupancyGrid], dict[str, Pose2]]) -> None:
+    """Remembered for read-only grids (as held and rendered); a writeable grid is hashed
+    every time, so a change of its cells changes the hash."""
+    from mrgs.node.alignments import _PairHashes
+
+    maps, _ = crops
+    a, b = maps["r0"], maps["r1"]
+    hashes = _PairHashes()
+    fa, b = (OccupancyGrid(g.data.copy(), g.resolution, g.origin) for g in (a, b))
+    fa.data.setflags(write=False)
+    b.data.setflags(write=False)
+    assert hashes(fa, b) == grids_hash(fa, b) == hashes(fa, b)
+    cells = a.data.copy()
+    wa = OccupancyGrid(cells, a.resolution, a.origin)
+    before = hashes(wa, b)
+    cells[0, 0] = 100 if cells[0, 0] != 100 else 0
+    assert hashes(wa, b) != before

@@ -102,27 +102,42 @@ def grids_hash(a: OccupancyGrid, b: OccupancyGrid) -> bytes:
     return xxhash.xxh3_64_digest(grid_digest(a) + grid_digest(b))
 
 
-_DIGESTS: weakref.WeakKeyDictionary[OccupancyGrid, bytes] = weakref.WeakKeyDictionary()
-_DIGESTS_LOCK = threading.Lock()
-
-
 def grid_digest(g: OccupancyGrid) -> bytes:
-    """XXH3-128 of one grid's geometry and cells; remembered while a read-only grid lives
-    (maps held and rendered mosaics are: a build asks for the same grids again and again)."""
-    frozen = not g.data.flags.writeable
-    if frozen:
-        with _DIGESTS_LOCK:
-            hit = _DIGESTS.get(g)
-        if hit is not None:
-            return hit
+    """XXH3-128 of one grid's geometry and cells."""
     o = g.origin
     h = xxhash.xxh3_128(_GEOMETRY.pack(g.width, g.height, g.resolution, o.x, o.y, o.theta))
     h.update(np.ascontiguousarray(g.data, dtype=np.int8).data)
-    digest = h.digest()
-    if frozen:
-        with _DIGESTS_LOCK:
-            _DIGESTS[g] = digest
-    return digest
+    return h.digest()
+
+
+class _PairHashes:
+    """:func:`grids_hash` remembered while both read-only grids live (maps held and
+    rendered mosaics are read-only, and a build asks for the same pairs again and again:
+    at 64 robots, a thousand pairs a build). One robot's fusion thread only."""
+
+    def __init__(self) -> None:
+        self._digests: weakref.WeakKeyDictionary[OccupancyGrid, bytes] = \
+            weakref.WeakKeyDictionary()
+        self._pairs: weakref.WeakKeyDictionary[
+            OccupancyGrid, weakref.WeakKeyDictionary[OccupancyGrid, bytes]] = \
+            weakref.WeakKeyDictionary()
+
+    def __call__(self, a: OccupancyGrid, b: OccupancyGrid) -> bytes:
+        if a.data.flags.writeable or b.data.flags.writeable:
+            return grids_hash(a, b)
+        row = self._pairs.get(a)
+        if row is None:
+            row = self._pairs[a] = weakref.WeakKeyDictionary()
+        h = row.get(b)
+        if h is None:
+            h = row[b] = xxhash.xxh3_64_digest(self._digest(a) + self._digest(b))
+        return h
+
+    def _digest(self, g: OccupancyGrid) -> bytes:
+        d = self._digests.get(g)
+        if d is None:
+            d = self._digests[g] = grid_digest(g)
+        return d
 
 
 def _members(sig: Sig) -> tuple[Member, ...]:
@@ -173,6 +188,7 @@ class AlignmentExchange:
         self._blocked: set[str] = set()           # robots of pairs waiting this round
         self._last_blocked: frozenset[str] = frozenset()
         self._round_start: float | None = None
+        self._hash = _PairHashes()
         self._fell_back: OrderedDict[bytes, None] = OrderedDict()  # pair keys searched late
         #: Searches run here (grids hash -> members of both sides, outcome).
         self._own: OrderedDict[bytes, tuple[tuple[tuple[Member, ...], ...], Outcome]] = \
@@ -219,7 +235,7 @@ class AlignmentExchange:
         pure round (a refresh) tracked before a search is run here, in a live round
         tracked instead of waiting for the owner's search."""
         ids_a, ids_b = tuple(r for r, _, _ in sig_a), tuple(r for r, _, _ in sig_b)
-        h = grids_hash(a, b)
+        h = self._hash(a, b)
         sides = (_members(sig_a), _members(sig_b))
         with self._lock:
             hint = self._exact.get(h)
