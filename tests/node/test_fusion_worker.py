@@ -94,3 +94,43 @@ def test_a_refresh_that_waits_keeps_the_last_complete_map_until_it_completes() -
     assert second.complete.built_after == [  # type: ignore[attr-defined]
         "update", "refresh", "retry pure=True"]
     assert results.empty()
+
+
+class SlowTree(FakeTree):
+    """A build takes a second (as on a loaded machine)."""
+
+    def update_many(self, maps: Any, versions: Any) -> int:
+        time.sleep(1.0)
+        return super().update_many(maps, versions)
+
+
+class AlwaysWaits(FakeRounds):
+    """Every build waits for teammates; only their results (pokes) build again."""
+
+    def end_round(self) -> bool:
+        return True
+
+    def next_deadline(self) -> float | None:
+        return time.monotonic() + 3600.0
+
+
+def test_results_that_come_together_make_one_build_again() -> None:
+    """Three results within the second the last build took: one build, not three."""
+    tree = SlowTree()
+    results: queue.Queue[FusionResult] = queue.Queue()
+    rounds = AlwaysWaits(tree)
+    worker = FusionWorker(tree, None, results.put, refresh_after=100.0,  # type: ignore[arg-type]
+                          rounds=rounds)
+    worker.start()
+    try:
+        worker.submit("r0", tree.grid_, 1)
+        results.get(timeout=30)                  # the build (1 s) that waits
+        assert rounds.on_change is not None
+        for _ in range(3):                       # teammates' results, 50 ms apart
+            rounds.on_change()
+            time.sleep(0.05)
+        results.get(timeout=30)
+        time.sleep(1.5)                          # room for builds that should not come
+    finally:
+        worker.stop()
+    assert tree.calls == ["update", "retry pure=False"]

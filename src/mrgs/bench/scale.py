@@ -239,7 +239,7 @@ def _watch(nodes: list[Any], cfg: ScaleConfig, gate: threading.Event, t0: float
         ok, why = convergence(statuses, plans)
         if (ok and gate.is_set()) or now > cfg.timeout:
             return ok, why, statuses, startup, moments
-        wait.wait(cfg.poll)
+        wait.wait(max(cfg.poll, len(nodes) / 16))   # a status of every robot is not free
 
 
 def progress_line(now: float, statuses: dict[str, Any]) -> str:

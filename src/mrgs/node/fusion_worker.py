@@ -22,6 +22,11 @@ __all__ = ["FusionResult", "FusionWorker"]
 
 log = logging.getLogger(__name__)
 
+#: A build waits for more teammates' results after the first came, for as long as the
+#: last build took, at most this many seconds (a 64-robot team on one machine got
+#: thousands of results, and built again for each).
+SETTLE_MAX = 1.0
+
 
 @dataclass(frozen=True)
 class FusionResult:
@@ -79,6 +84,8 @@ class FusionWorker:
         self._waiting = False   # the last build left pairs waiting for teammates
         self._pure = False      # the last build was a refresh
         self._poked = False
+        self._poked_at = 0.0    # when the first result since the last build came
+        self._last_wall = 0.0   # seconds the last build took
         self._shown = False     # a complete map has been handed on
         if rounds is not None:
             rounds.on_change = self.poke
@@ -97,7 +104,8 @@ class FusionWorker:
     def poke(self) -> None:
         """Something a waiting build needs arrived: build again soon (any thread)."""
         with self._cond:
-            self._poked = True
+            if not self._poked:
+                self._poked, self._poked_at = True, time.monotonic()
             self._cond.notify()
 
     def remove(self, robot: str) -> None:
@@ -147,8 +155,9 @@ class FusionWorker:
     def _idle_task(self) -> tuple[str | None, float | None]:
         """What to do while no map is queued, and after how many seconds (lock held)."""
         if self._waiting and self._rounds is not None:
-            if self._poked:
-                return "retry", 0.0
+            if self._poked:   # results come in bursts: one build for those of a moment
+                settle = min(SETTLE_MAX, self._last_wall)
+                return "retry", max(0.0, self._poked_at + settle - time.monotonic())
             due = self._rounds.next_deadline()
             if due is None:  # the pair's result came between rounds: never wait forever
                 return "retry", self._rounds.deadline
@@ -195,6 +204,7 @@ class FusionWorker:
         """
         self._pure = pure
         before = self._tree.decision_count
+        start = time.monotonic()
         if self._rounds is not None:
             self._rounds.begin_round()
         try:
@@ -203,6 +213,7 @@ class FusionWorker:
             waiting = self._rounds is not None and self._rounds.end_round()
             with self._cond:
                 self._waiting = waiting
+                self._last_wall = time.monotonic() - start
         if not (pure and waiting and self._shown):
             self._emit(fusions, before)
         if waiting and self._rounds is not None:   # owned pairs the build left blocked
