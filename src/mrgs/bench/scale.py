@@ -40,6 +40,7 @@ import json
 import math
 import secrets
 import shutil
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
@@ -72,7 +73,7 @@ class ScaleConfig:
     poll: float = 2.0
     fusers: int | None = None  # robots that fuse (the first ones); None: every robot
     share_deadline: float | None = None  # the nodes' (0: no shared alignments); None: default
-    out: Path | None = None    # robots' output folders (None: no files written)
+    out: Path | None = None    # robots' output folders (None: a temporary one, maps only)
     progress: float = 30.0     # seconds between progress lines (0: none)
 
 
@@ -145,7 +146,7 @@ def _read(log: Path) -> Any:
     return read_scans(log)
 
 
-def _nodes(scans: Any, n: int, cfg: ScaleConfig, folder: Path | None, gate: threading.Event,
+def _nodes(scans: Any, n: int, cfg: ScaleConfig, folder: Path, gate: threading.Event,
            abort: threading.Event) -> tuple[list[Any], dict[str, Any]]:
     """The n robot nodes over one hub, and what was run."""
     from mrgs.dam import DamPolicy
@@ -165,7 +166,7 @@ def _nodes(scans: Any, n: int, cfg: ScaleConfig, folder: Path | None, gate: thre
     for i, r in enumerate(runs):
         mode = "distributed" if i < fusers else "mapper"
         nc = NodeConfig(robot_id=r.name, team="scale", key=key, mode=mode,
-                        out=None if folder is None else folder / r.name, speed=0.0,
+                        out=folder / r.name, status_file=cfg.out is not None, speed=0.0,
                         dam=DamPolicy.every_map(),
                         write_interval=2.0, **_sharing(cfg))
         first = float(r.scans.stamps[min(every, len(r.scans)) - 1])
@@ -317,9 +318,9 @@ def _mean(values: list[float | None]) -> float | None:
 
 def run_team(scans: Any, n: int, cfg: ScaleConfig) -> dict[str, Any]:
     """Run one team of ``n`` robots until it converges or times out; its figures."""
-    folder = None if cfg.out is None else cfg.out / f"n{n}"
-    if folder is not None:
-        shutil.rmtree(folder, ignore_errors=True)
+    temp = tempfile.mkdtemp(prefix="mrgs-scale-") if cfg.out is None else None
+    folder = (Path(temp) if temp is not None else cfg.out or Path()) / f"n{n}"
+    shutil.rmtree(folder, ignore_errors=True)
     gate, abort = threading.Event(), threading.Event()
     nodes, info = _nodes(scans, n, cfg, folder, gate, abort)
     threads = [threading.Thread(target=nd.run, name=f"robot-{nd.cfg.robot_id}", daemon=True)
@@ -336,6 +337,8 @@ def run_team(scans: Any, n: int, cfg: ScaleConfig) -> dict[str, Any]:
             nd.stop(grace=1.0)
         for t in threads:
             t.join(30)
+        if temp is not None:
+            shutil.rmtree(temp, ignore_errors=True)
     return {"n": n, "converged": ok, "reason": why, "wall_s": wall, **moments, **info,
             **_figures(n, info["fusers"], statuses, startup)}
 
@@ -368,8 +371,10 @@ def register(sub: Any) -> None:
                    help="only the first K robots fuse, the others only map (default: all; "
                         "needs --share-deadline 0)")
     p.add_argument("--out", type=Path,
-                   help="robots' output folders (default: none; every robot rewrites its "
-                        "status.json at the pose rate, which costs a large team's CPU)")
+                   help="robots' output folders, status.json included (default: a "
+                        "temporary folder with the maps the convergence check reads, and no "
+                        "status.json: every robot rewrites it at the pose rate, which costs "
+                        "a large team's CPU)")
     p.add_argument("--json", type=Path, help="write the results as JSON")
     p.add_argument("--plot", type=Path, help="write a plot of cost against n (PNG)")
     p.set_defaults(func=_run)

@@ -36,6 +36,10 @@ class NodeConfig:
     dam: DamPolicy = field(default_factory=DamPolicy)
     stream: StreamConfig = field(default_factory=StreamConfig)
     status_interval: float = 2.0
+    #: Write ``status.json`` under ``out`` (a dashboard reads it; a bench that reads the
+    #: statuses in process turns it off: 64 robots rewriting it at the pose rate cost
+    #: a fifth of the machine).
+    status_file: bool = True
     write_interval: float = 1.0
     poses: PosePolicy = field(default_factory=PosePolicy)
     digest_quiet: float = 2.0

@@ -122,16 +122,18 @@ class StatusReporter:
             self.report()
 
     def report(self) -> None:
-        """Take a history sample and write ``status.json`` (when there is an ``--out``)."""
+        """Take a history sample and write ``status.json`` (when there is an ``--out`` and
+        ``status_file``)."""
         self._poses_written = self.stream.team_poses.version
         self.book.sample(time.time(), self.transport.stats.snapshot())
+        if self.cfg.out is None or not self.cfg.status_file:
+            return
         st = self.status()
-        if self.cfg.out is not None:
-            try:
-                self.cfg.out.mkdir(parents=True, exist_ok=True)
-                st.write(self.cfg.out / "status.json")
-            except OSError as exc:
-                log.warning("status not written to %s: %s", self.cfg.out, exc)
+        try:
+            self.cfg.out.mkdir(parents=True, exist_ok=True)
+            st.write(self.cfg.out / "status.json")
+        except OSError as exc:
+            log.warning("status not written to %s: %s", self.cfg.out, exc)
 
     def status_message(self) -> bytes:
         """The signed status an observer's query gets (the full history stays on disk)."""
