@@ -364,6 +364,8 @@ def test_patience_grows_with_the_builds_here() -> None:
     now[0] += 4.0
     ex.end_round()
     assert ex.patience() == pytest.approx(12.0)  # 3 x the longest recent build
+    now[0] += 61.0                               # the load passed, no build since
+    assert ex.patience() == 5.0
 
 
 def test_a_robots_pair_hashes_are_the_grids_hash_and_follow_the_cells(

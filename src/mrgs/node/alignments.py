@@ -36,7 +36,8 @@ refresh, whose result may depend on the grids only). For a pair of grids:
    robot searches.
 
 The patience is ``deadline`` seconds, or :data:`ROUNDS_PATIENCE` times the longest of this
-robot's last builds if that is longer: an owner's result comes within a build or two of
+robot's last builds that ended within :data:`ROUNDS_RECENT` seconds if that is longer
+(builds of a load that has passed no longer count): an owner's result comes within a build or two of
 its own, and builds take as long there as here (the same maps, the same kind of
 machine). On a loaded machine a fixed deadline would make every robot search pairs
 whose owners are still busy, and the duplicated work would load it further.
@@ -75,6 +76,8 @@ _NEAR_CELLS = 2.0
 _NEAR_RAD = 0.0175
 #: The patience is at least this many times the longest of the last builds here.
 ROUNDS_PATIENCE = 3.0
+#: Seconds a build's duration counts for the patience.
+ROUNDS_RECENT = 60.0
 _ROUNDS_KEPT = 8
 
 
@@ -196,7 +199,7 @@ class AlignmentExchange:
         #: Pairs this robot owns that were blocked this round (searched by speculate()).
         self._later: OrderedDict[bytes, tuple[Sig, Sig, OccupancyGrid, OccupancyGrid,
                                               Pose2 | None]] = OrderedDict()
-        self._round_walls: deque[float] = deque(maxlen=_ROUNDS_KEPT)
+        self._round_walls: deque[tuple[float, float]] = deque(maxlen=_ROUNDS_KEPT)  # end, s
         #: (grids hash, prior) -> tracking of a teammate's transform on those grids.
         self._tracks: OrderedDict[tuple[bytes, Pose2], AlignmentLike] = OrderedDict()
 
@@ -286,7 +289,8 @@ class AlignmentExchange:
         self._last_blocked = frozenset(self._blocked)
         with self._lock:
             if self._round_start is not None:
-                self._round_walls.append(self._clock() - self._round_start)
+                end = self._clock()
+                self._round_walls.append((end, end - self._round_start))
                 self._round_start = None
             for key in [k for k in self._waiting if k not in self._seen]:
                 del self._waiting[key]
@@ -315,7 +319,9 @@ class AlignmentExchange:
     def patience(self) -> float:
         """Seconds a pair waits for its owner: ``deadline``, or longer when this robot's
         builds are slow (see the module docstring)."""
-        longest = max(self._round_walls, default=0.0)
+        now = self._clock()
+        longest = max((wall for end, wall in self._round_walls if now - end <= ROUNDS_RECENT),
+                      default=0.0)
         return max(self.deadline, ROUNDS_PATIENCE * longest)
 
     # ------------------------------------------------------------ the team's side

@@ -161,7 +161,10 @@ class FusionWorker:
             due = self._rounds.next_deadline()
             if due is None:  # the pair's result came between rounds: never wait forever
                 return "retry", self._rounds.deadline
-            return "retry", max(0.0, due - time.monotonic())
+            left = max(0.0, due - time.monotonic())
+            if left > self._rounds.deadline:   # the patience shrinks when a load passes
+                return "recheck", self._rounds.deadline
+            return "retry", left
         if self._tree.tracked and self._refresh_after > 0:
             return "refresh", self._refresh_after
         return None, None
@@ -174,7 +177,7 @@ class FusionWorker:
                     task, timeout = self._idle_task()
                     if task is not None and timeout == 0.0:
                         break
-                    if not self._cond.wait(timeout) and task is not None:
+                    if not self._cond.wait(timeout) and task not in (None, "recheck"):
                         break  # quiet for long enough: run the task
                     task = None
                 if self._stop:
