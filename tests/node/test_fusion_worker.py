@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import queue
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -10,6 +11,7 @@ from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
+import pytest
 
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
@@ -100,7 +102,7 @@ class SlowTree(FakeTree):
     """A build takes a second (as on a loaded machine)."""
 
     def update_many(self, maps: Any, versions: Any) -> int:
-        time.sleep(1.0)
+        threading.Event().wait(1.0)   # a build that takes a second
         return super().update_many(maps, versions)
 
 
@@ -126,11 +128,13 @@ def test_results_that_come_together_make_one_build_again() -> None:
         worker.submit("r0", tree.grid_, 1)
         results.get(timeout=30)                  # the build (1 s) that waits
         assert rounds.on_change is not None
+        paced = threading.Event()
         for _ in range(3):                       # teammates' results, 50 ms apart
             rounds.on_change()
-            time.sleep(0.05)
+            paced.wait(0.05)
         results.get(timeout=30)
-        time.sleep(1.5)                          # room for builds that should not come
+        with pytest.raises(queue.Empty):         # no further build comes
+            results.get(timeout=1.5)
     finally:
         worker.stop()
     assert tree.calls == ["update", "retry pure=False"]
