@@ -3,10 +3,12 @@
 For each corrected CARMEN log and team size n, the log is split into n disjoint robot
 runs (:func:`mrgs.mapping.runs.split_runs`, each in a random frame), each run is mapped
 with the known-pose mapper, and the merge tree fuses the n maps with the real aligner.
-Reported per team: robots placed, the worst error of a placed robot's transform against
-the truth (relative to the reference robot), the fusions of the first build, and the most
-global alignments a single-map update needed in the steady state (every robot's map updated
-once), without and with tracking (the robot node's mode), against ``ceil(log2 n) + 1``.
+Reported per team: robots placed, robots placed wrong inside any component (not only
+the reference robot's: a teammate whose frame is another component sees its joins), the
+worst error of a placed robot's transform against the truth (relative to the reference
+robot), the fusions of the first build, and the most global alignments a single-map
+update needed in the steady state (every robot's map updated once), without and with
+tracking (the robot node's mode), against ``ceil(log2 n) + 1``.
 """
 
 from __future__ import annotations
@@ -28,6 +30,36 @@ LOGS: dict[str, str] = {
 }
 
 USABLE_RANGE = 25.0
+
+#: A robot is placed wrong when its transform is off the truth by more than this (the
+#: fusion bench's loose tolerance: metres, degrees).
+WRONG_M, WRONG_DEG = 0.5, 3.0
+
+
+def wrong_in_components(components: Any, truth: Any) -> dict[str, int]:
+    """Robots placed wrong inside every component, not only the reference's.
+
+    A robot whose complete map is another component's (its own frame) sees that
+    component's joins, so a wrong join anywhere counts. Within a component, the most
+    members that agree with one member's frame are taken as right, the rest as wrong.
+
+    Args:
+        components: The tree's root components (``members``: robot -> transform).
+        truth: ``truth(ra, rb)``: rb's map frame into ra's, the ground truth.
+    """
+    out: dict[str, int] = {}
+    for c in components:
+        best = 0
+        for ref in c.members:
+            to_ref = c.members[ref].inverse()
+            ok = 0
+            for r, t in c.members.items():
+                dt, dr = (to_ref @ t).distance(truth(ref, r))
+                ok += dt <= WRONG_M and math.degrees(dr) <= WRONG_DEG
+            best = max(best, ok)
+        if best < len(c.members):
+            out[min(c.members)] = len(c.members) - best
+    return out
 
 
 def register(sub: Any) -> None:
@@ -76,6 +108,8 @@ def run_team(log: Path, n: int, seed: int = 0, resolution: float = 0.1) -> dict[
         truth = relative_truth(by_name[ref], by_name[robot])
         dt, dr = t.distance(truth)
         errors[robot] = (dt, math.degrees(dr))
+    wrong = wrong_in_components(
+        tree.components, lambda ra, rb: relative_truth(by_name[ra], by_name[rb]))
     per_update = [tree.update(robot, maps[robot]) for robot in sorted(maps)]
     from mrgs.fusion.track import track
 
@@ -85,6 +119,8 @@ def run_team(log: Path, n: int, seed: int = 0, resolution: float = 0.1) -> dict[
     placed = len(result.transforms)
     return {
         "log": log.name, "n": n, "placed": placed, "unplaced": list(result.unplaced),
+        "wrong": sum(wrong.values()), "wrong_by_component": wrong,
+        "components": [sorted(c) for c in result.components],
         "max_trans_err_m": max((e[0] for e in errors.values()), default=0.0),
         "max_rot_err_deg": max((e[1] for e in errors.values()), default=0.0),
         "errors": {r: {"m": e[0], "deg": e[1]} for r, e in errors.items()},
@@ -108,11 +144,11 @@ def _run(args: argparse.Namespace) -> int:
                 rows.append(run_team(_path(name), n, args.seed, args.resolution))
     table = Table(title=f"merge tree on teams split from real logs (seed {args.seed}, "
                         f"{args.resolution} m)")
-    for col in ("log", "n", "placed", "max err m", "max err °", "fusions (build)",
+    for col in ("log", "n", "placed", "wrong", "max err m", "max err °", "fusions (build)",
                 "max fusions / update", "… with tracking", "bound", "build s"):
         table.add_column(col, justify="right")
     for r in rows:
-        table.add_row(r["log"], str(r["n"]), f"{r['placed']}/{r['n']}",
+        table.add_row(r["log"], str(r["n"]), f"{r['placed']}/{r['n']}", str(r["wrong"]),
                       f"{r['max_trans_err_m']:.3f}", f"{r['max_rot_err_deg']:.2f}",
                       str(r["fusions_first_build"]), str(r["fusions_per_update_max"]),
                       str(r["fusions_per_update_tracking_max"]),

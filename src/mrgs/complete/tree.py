@@ -218,6 +218,11 @@ class MergeTree:
         return self._rebuild()
 
     @property
+    def components(self) -> tuple[Component, ...]:
+        """The root's components: every set of robots placed together."""
+        return self._root
+
+    @property
     def tracked(self) -> bool:
         """Whether the result depends on history (tracked transforms, skipped retries)."""
         return self._pairs.tracked
