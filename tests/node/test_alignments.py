@@ -364,7 +364,11 @@ def test_patience_grows_with_the_builds_here() -> None:
     now[0] += 4.0
     ex.end_round()
     assert ex.patience() == pytest.approx(12.0)  # 3 x the longest recent build
-    now[0] += 61.0                               # the load passed, no build since
+    now[0] += 61.0                               # no build since: time alone does
+    assert ex.patience() == pytest.approx(12.0)  # not shorten it (owners may be busy)
+    ex.begin_round()                             # a fast build a minute later: the
+    now[0] += 0.5                                # load has passed
+    ex.end_round()
     assert ex.patience() == 5.0
 
 

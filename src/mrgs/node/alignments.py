@@ -36,8 +36,12 @@ refresh, whose result may depend on the grids only). For a pair of grids:
    robot searches.
 
 The patience is ``deadline`` seconds, or :data:`ROUNDS_PATIENCE` times the longest of this
-robot's last builds that ended within :data:`ROUNDS_RECENT` seconds if that is longer
-(builds of a load that has passed no longer count): an owner's result comes within a build or two of
+robot's last builds that ended within :data:`ROUNDS_RECENT` seconds of its latest one if
+that is longer (builds of a load that has passed no longer count once faster builds
+follow; a worker that waits builds again every ``deadline``, so the patience of a robot
+that sits waiting still falls; time alone does not shorten it, since a robot whose builds
+take minutes would then search every pair its busy owners have not answered within
+``deadline``, as a 64-robot run did): an owner's result comes within a build or two of
 its own, and builds take as long there as here (the same maps, the same kind of
 machine). On a loaded machine a fixed deadline would make every robot search pairs
 whose owners are still busy, and the duplicated work would load it further.
@@ -319,8 +323,8 @@ class AlignmentExchange:
     def patience(self) -> float:
         """Seconds a pair waits for its owner: ``deadline``, or longer when this robot's
         builds are slow (see the module docstring)."""
-        now = self._clock()
-        longest = max((wall for end, wall in self._round_walls if now - end <= ROUNDS_RECENT),
+        last = max((end for end, _ in self._round_walls), default=0.0)
+        longest = max((wall for end, wall in self._round_walls if last - end <= ROUNDS_RECENT),
                       default=0.0)
         return max(self.deadline, ROUNDS_PATIENCE * longest)
 
