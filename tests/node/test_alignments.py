@@ -19,7 +19,7 @@ from mrgs.grid import CellBounds, OccupancyGrid
 from mrgs.io.mapfile import load_image_map
 from mrgs.node.alignments import AlignmentExchange, grids_hash
 from mrgs.node.assign import pair_key
-from mrgs.wire.alignment import SharedAlignment
+from mrgs.wire.alignment import Member, SharedAlignment
 
 RES = 0.05
 
@@ -156,6 +156,31 @@ def test_a_pair_waits_for_its_silent_owner_then_is_searched_here(
     assert team.ex[other].counts["fallback"] == 1 and team.ex[other].counts["global"] == 1
     assert_truth(team.trees[other], truth)
     assert pokes == []
+
+
+def test_a_busy_owner_is_waited_for_and_a_silent_one_is_not(
+        crops: tuple[dict[str, OccupancyGrid], dict[str, Pose2]]) -> None:
+    """With slow builds here the patience is long, but it is spent only while the owner
+    keeps sending results: once it has sent none for a build's time, the pair is due."""
+    maps, _ = crops
+    now = [100.0]
+    team = Team(["r0", "r1"], clock=lambda: now[0])
+    own, other = owner_and_other(team)
+    ex = team.ex[other]
+    ex.begin_round()
+    now[0] += 10.0                               # a 10 s build here: patience 30 s
+    ex.end_round()
+    assert ex.patience() == pytest.approx(30.0)
+    assert team.build(other, maps)               # waits for the owner since 110
+    assert ex.next_deadline() == pytest.approx(110.0 + 10.0)   # owner silent: one build
+    body = SharedAlignment(b"\x01" * 8, (Member("r7", 1, 1),), (Member("r8", 1, 1),),
+                           Pose2(), False, 0.0, 0.0, 0.0)
+    now[0] = 118.0
+    ex.received(own, body)                       # the owner is busy with other searches
+    assert ex.next_deadline() == pytest.approx(118.0 + 10.0)
+    now[0] = 133.0
+    ex.received(own, body)
+    assert ex.next_deadline() == pytest.approx(110.0 + 30.0)   # at most the patience
 
 
 def test_a_pair_waiting_is_built_again_when_the_owners_result_comes(

@@ -44,7 +44,10 @@ take minutes would then search every pair its busy owners have not answered with
 ``deadline``, as a 64-robot run did): an owner's result comes within a build or two of
 its own, and builds take as long there as here (the same maps, the same kind of
 machine). On a loaded machine a fixed deadline would make every robot search pairs
-whose owners are still busy, and the duplicated work would load it further.
+whose owners are still busy, and the duplicated work would load it further. But an owner
+that has sent no result for ``deadline`` seconds (or one build here, if longer) while a
+pair waits for it is not busy with searches, and the pair is searched here then: the
+issue's rule that a silent owner's search is done by the robot that needs it.
 """
 
 from __future__ import annotations
@@ -190,7 +193,8 @@ class AlignmentExchange:
         self._exact: OrderedDict[bytes, tuple[str, SharedAlignment]] = OrderedDict()
         self._priors: OrderedDict[tuple[str, str], Pose2] = OrderedDict()  # rb's frame -> ra's
         self._negative: OrderedDict[Pair, SharedAlignment] = OrderedDict()
-        self._waiting: dict[bytes, float] = {}   # pair key -> since (monotonic)
+        self._waiting: dict[bytes, tuple[float, str]] = {}   # pair key -> since, owner
+        self._heard: dict[str, float] = {}   # robot -> its last shared alignment here
         self._seen: set[bytes] = set()            # pair keys waiting this round
         self._blocked: set[str] = set()           # robots of pairs waiting this round
         self._last_blocked: frozenset[str] = frozenset()
@@ -268,8 +272,8 @@ class AlignmentExchange:
                 return out
         now = self._clock()
         with self._lock:
-            since = self._waiting.setdefault(key, now)
-            late = now - since >= self.patience()
+            since, _ = self._waiting.setdefault(key, (now, who))
+            late = now >= self._due(since, who)
             if late:
                 del self._waiting[key]
         if late:
@@ -303,8 +307,8 @@ class AlignmentExchange:
     def next_deadline(self) -> float | None:
         """When the earliest waiting pair is searched here (monotonic), if any waits."""
         with self._lock:
-            since = min(self._waiting.values(), default=None)
-            return None if since is None else since + self.patience()
+            return min((self._due(since, who) for since, who in self._waiting.values()),
+                       default=None)
 
     def speculate(self, interrupted: Callable[[], bool]) -> int:
         """Search the pairs this robot owns that the last build left blocked (see the
@@ -323,10 +327,21 @@ class AlignmentExchange:
     def patience(self) -> float:
         """Seconds a pair waits for its owner: ``deadline``, or longer when this robot's
         builds are slow (see the module docstring)."""
+        return max(self.deadline, ROUNDS_PATIENCE * self._longest_build())
+
+    def _longest_build(self) -> float:
         last = max((end for end, _ in self._round_walls), default=0.0)
-        longest = max((wall for end, wall in self._round_walls if last - end <= ROUNDS_RECENT),
-                      default=0.0)
-        return max(self.deadline, ROUNDS_PATIENCE * longest)
+        return max((wall for end, wall in self._round_walls if last - end <= ROUNDS_RECENT),
+                   default=0.0)
+
+    def _due(self, since: float, who: str) -> float:
+        """When a pair waiting since ``since`` for ``who`` is searched here (lock held):
+        after the patience, or once ``who`` has sent no result for ``deadline`` (or one
+        build here, if longer) while it waits: an owner with nothing to search is idle,
+        not busy, and a patience of minutes would wait for nothing."""
+        quiet = max(self.deadline, self._longest_build())
+        silent_from = max(since, self._heard.get(who, since))
+        return min(since + self.patience(), silent_from + quiet)
 
     # ------------------------------------------------------------ the team's side
 
@@ -336,6 +351,8 @@ class AlignmentExchange:
         self.counts["received"] += 1
         ids_a, ids_b = body.pair
         with self._lock:
+            if sender in self._heard or len(self._heard) < self.membership.max_members:
+                self._heard[sender] = self._clock()
             _lru_put(self._exact, body.grids, (sender, body), self._max)
             if body.accepted:
                 t = body.transform

@@ -162,9 +162,9 @@ class FusionWorker:
             if due is None:  # the pair's result came between rounds: never wait forever
                 return "retry", self._rounds.deadline
             left = max(0.0, due - time.monotonic())
-            if left > self._rounds.deadline:   # the patience shrinks when a load passes
-                return "recheck", self._rounds.deadline
-            return "retry", left
+            if left > 0.0:   # look again then: the due time moves (a busy owner's results)
+                return "recheck", min(left, self._rounds.deadline)
+            return "retry", 0.0
         if self._tree.tracked and self._refresh_after > 0:
             return "refresh", self._refresh_after
         return None, None
