@@ -45,9 +45,6 @@ class NodeConfig:
     digest_quiet: float = 2.0
     digest_rare: float = 60.0
     join_timeout: float = 3.0
-    #: Seconds after a teammate's join before its catch-up query (:mod:`mrgs.node.pull`):
-    #: the map it publishes on joining is usually applied by then.
-    join_grace: float = 1.0
     track_growth: float = 1.25
     #: ω floor when a last good transform is re-verified: 0.02 below the verifier's own
     #: floor (:class:`mrgs.fusion.FusionConfig`), so keeping is more lenient than accepting.

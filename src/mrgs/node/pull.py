@@ -5,20 +5,12 @@ in a bounded, de-duplicated list (teammates already verified first), asked by a 
 of worker threads, and whatever comes back goes through the same signature check as
 every other message. A flood of invented names costs a few timed-out queries, never a
 thread per name.
-
-A robot is asked only ``grace`` seconds after it was wanted. A teammate that joins
-usually publishes its map at once, and that map is often already queued here when the
-join is seen: asked at once, it answered a keyframe request with a second copy of the
-map (at 64 robots starting together, the catch-up channel carried 48x the map bytes).
-Asked after the grace, the map is held by then and the query asks only for what changed
-since it, which is nothing or a small delta.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-import time
 from collections import OrderedDict
 from collections.abc import Callable
 
@@ -37,16 +29,14 @@ class Puller:
         known: Whether a robot is a verified teammate (asked first).
         workers: Worker threads.
         max_pending: Robots waiting at most (the oldest unknown name is forgotten).
-        grace: Seconds between wanting a robot and asking it.
     """
 
     def __init__(self, pull: Callable[[str], None], known: Callable[[str], bool],
-                 workers: int = 2, max_pending: int = 64, grace: float = 0.0) -> None:
+                 workers: int = 2, max_pending: int = 64) -> None:
         self._pull = pull
         self._known = known
         self.max_pending = max_pending
-        self.grace = grace
-        self._pending: OrderedDict[str, float] = OrderedDict()  # robot -> when due
+        self._pending: OrderedDict[str, None] = OrderedDict()
         self._cond = threading.Condition()
         self._stop = False
         self._threads = [threading.Thread(target=self._run, name=f"mrgs-pull-{i}", daemon=True)
@@ -59,7 +49,7 @@ class Puller:
         with self._cond:
             if robot in self._pending:
                 return
-            self._pending[robot] = time.monotonic() + self.grace
+            self._pending[robot] = None
             while len(self._pending) > self.max_pending:
                 self._pending.popitem(last=False)
             self._cond.notify()
@@ -73,16 +63,12 @@ class Puller:
 
     def _take(self) -> str | None:
         with self._cond:
-            while True:
-                self._cond.wait_for(lambda: self._pending or self._stop)
-                if self._stop:
-                    return None
-                now = time.monotonic()
-                due = [r for r, t in self._pending.items() if t <= now]
-                if due:
-                    break
-                self._cond.wait(min(self._pending.values()) - now)
-            robot = next((r for r in due if self._known(r)), due[0])
+            self._cond.wait_for(lambda: self._pending or self._stop)
+            if self._stop:
+                return None
+            robot = next((r for r in self._pending if self._known(r)), None)
+            if robot is None:
+                robot = next(iter(self._pending))
             del self._pending[robot]
             return robot
 

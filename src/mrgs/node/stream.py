@@ -104,8 +104,7 @@ class MapStream:
         """Start the sender lanes and, for a fusing robot, the catch-up workers."""
         self.outbox.start()
         if self.submit is not None:
-            self._puller = Puller(self.pull, lambda r: r in self.team.receivers,
-                                  grace=self.cfg.join_grace)
+            self._puller = Puller(self.pull, lambda r: r in self.team.receivers)
 
     def stop(self) -> None:
         """Stop asking, then send what is queued (bounded) and stop the senders."""
