@@ -14,7 +14,14 @@ import pytest
 
 from mrgs.cli.main import main
 from mrgs.errors import ConfigError
-from mrgs.node.mission import MissionConfig, RobotPlan, percentile, plan_mission, update_latencies
+from mrgs.node.mission import (
+    MissionConfig,
+    RobotPlan,
+    clear_previous,
+    percentile,
+    plan_mission,
+    update_latencies,
+)
 from mrgs.status import RobotStatus
 
 from ..waiting import wait_until as _poll
@@ -57,6 +64,26 @@ def test_three_robot_mission_converges(tmp_path: Path) -> None:
     st = RobotStatus.read(tmp_path / "m" / "isr_small1" / "status.json")
     assert st.complete is not None
     assert set(st.complete.poses) == set(st.complete.pose_stamps) == set(doc["robots"])
+
+
+def test_a_new_mission_clears_what_an_earlier_one_left_for_its_robots(tmp_path: Path) -> None:
+    """Stored maps would be resumed by the new robots and an old status.json read as
+    their progress (a mission run where another had run reported "converged" at once)."""
+    for robot in ("r1", "r2", "other"):
+        maps = tmp_path / robot / "state" / "maps"
+        maps.mkdir(parents=True)
+        (maps / "r1.npz").write_bytes(b"old map")
+        (tmp_path / robot / "state" / "epoch").write_text("7")
+        (tmp_path / robot / "status.json").write_text("{}")
+        (tmp_path / robot / "complete.png").write_bytes(b"png")
+    assert clear_previous(tmp_path, ["r1", "r2", "r3"]) == ["r1", "r2"]
+    for robot in ("r1", "r2"):
+        assert not (tmp_path / robot / "status.json").exists()
+        assert not (tmp_path / robot / "state" / "maps").exists()
+        assert (tmp_path / robot / "state" / "epoch").read_text() == "7"   # epochs go on
+        assert (tmp_path / robot / "complete.png").exists()
+    assert (tmp_path / "other" / "status.json").exists()   # not a robot of this mission
+    assert clear_previous(tmp_path, ["r1"]) == []
 
 
 def test_plans_per_mode() -> None:

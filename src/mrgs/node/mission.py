@@ -12,7 +12,9 @@ transforms they report.
 
 from __future__ import annotations
 
+import logging
 import math
+import shutil
 import socket
 import subprocess
 from collections.abc import Sequence
@@ -31,6 +33,7 @@ __all__ = [
     "MissionConfig",
     "MissionReport",
     "RobotPlan",
+    "clear_previous",
     "convergence",
     "idle_rates",
     "plan_mission",
@@ -189,6 +192,27 @@ def _free_ports(n: int) -> list[int]:
     finally:
         for s in socks:
             s.close()
+
+
+log = logging.getLogger(__name__)
+
+
+def clear_previous(out: Path, robots: Sequence[str]) -> list[str]:
+    """Forget what an earlier mission left in ``out`` for ``robots``: each robot's
+    ``status.json`` and stored maps (``state/maps``), which a robot started there would
+    resume and a mission would read as its own robots' progress. The epoch counter is
+    kept (a new epoch each start, as for a restart). Returns the robots cleared."""
+    cleared = []
+    for robot in robots:
+        folder = out / robot
+        status, maps = folder / "status.json", folder / "state" / "maps"
+        if status.exists() or maps.exists():
+            status.unlink(missing_ok=True)
+            shutil.rmtree(maps, ignore_errors=True)
+            cleared.append(robot)
+    if cleared:
+        log.info("cleared an earlier mission's state of %s in %s", ", ".join(cleared), out)
+    return cleared
 
 
 def robot_argv(plan: RobotPlan, cfg: MissionConfig, team: str, key_file: Path, port: int,
@@ -368,7 +392,9 @@ class Mission:
         return self.launcher.procs
 
     def start(self) -> None:
-        """Write the team key and start every robot process."""
+        """Write the team key and start every robot process (a fresh mission: what an
+        earlier one left in the folder is cleared, :func:`clear_previous`)."""
+        clear_previous(self.cfg.out, [p.robot_id for p in self.plans])
         key_file = self.launcher.key()
         from mrgs.codec.warm import warm_codecs
 
