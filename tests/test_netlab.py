@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import select
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -83,6 +84,9 @@ def test_udp_loss_rule_drops_about_that_share_and_tcp_still_delivers(star: NetLa
     assert "numgen random mod 100 < 30" in rules and "drop" in rules
     receiver = star.run("b", [sys.executable, "-c", _UDP_RECEIVER, b.address],
                         stdout=subprocess.PIPE, text=True)
+    assert receiver.stdout is not None
+    ready, _, _ = select.select([receiver.stdout], [], [], 30.0)  # bound, or the datagrams
+    assert ready and receiver.stdout.readline().strip() == "ready"  # would go nowhere
     sender = star.run("a", [sys.executable, "-c", _UDP_SENDER, b.address])
     out, _ = receiver.communicate(timeout=30)
     sender.wait(10)
@@ -111,6 +115,7 @@ _UDP_RECEIVER = """
 import socket, sys
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 s.bind((sys.argv[1], 9999)); s.settimeout(3.0)
+print("ready", flush=True)
 n = 0
 try:
     while True:
@@ -125,7 +130,6 @@ print(n)
 _UDP_SENDER = """
 import socket, sys, time
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-time.sleep(0.5)
 for i in range(2000):
     s.sendto(b"x", (sys.argv[1], 9999))
     if i % 100 == 0:

@@ -17,8 +17,13 @@ import argparse
 import json
 import math
 import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from mrgs.complete.types import Component
+    from mrgs.geometry import Pose2
 
 __all__ = ["LOGS", "register", "run_team"]
 
@@ -36,7 +41,8 @@ USABLE_RANGE = 25.0
 WRONG_M, WRONG_DEG = 0.5, 3.0
 
 
-def wrong_in_components(components: Any, truth: Any) -> dict[str, int]:
+def wrong_in_components(components: Iterable[Component], truth: Callable[[str, str], Pose2]
+                        ) -> dict[str, int]:
     """Robots placed wrong inside every component, not only the reference's.
 
     A robot whose complete map is another component's (its own frame) sees that

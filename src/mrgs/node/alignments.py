@@ -38,10 +38,9 @@ refresh, whose result may depend on the grids only). For a pair of grids:
 The patience is ``deadline`` seconds, or :data:`ROUNDS_PATIENCE` times the longest of this
 robot's last builds that ended within :data:`ROUNDS_RECENT` seconds of its latest one if
 that is longer (builds of a load that has passed no longer count once faster builds
-follow; a worker that waits builds again every ``deadline``, so the patience of a robot
-that sits waiting still falls; time alone does not shorten it, since a robot whose builds
-take minutes would then search every pair its busy owners have not answered within
-``deadline``, as a 64-robot run did): an owner's result comes within a build or two of
+follow; time alone does not shorten it, since a robot whose builds take minutes would
+then search every pair its busy owners have not answered within ``deadline``, as a
+64-robot run did): an owner's result comes within a build or two of
 its own, and builds take as long there as here (the same maps, the same kind of
 machine). On a loaded machine a fixed deadline would make every robot search pairs
 whose owners are still busy, and the duplicated work would load it further. But an owner
@@ -273,7 +272,7 @@ class AlignmentExchange:
         now = self._clock()
         with self._lock:
             since, _ = self._waiting.setdefault(key, (now, who))
-            late = now >= self._due(since, who)
+            late = now >= self._due(since, who, self._longest_build())
             if late:
                 del self._waiting[key]
         if late:
@@ -307,8 +306,9 @@ class AlignmentExchange:
     def next_deadline(self) -> float | None:
         """When the earliest waiting pair is searched here (monotonic), if any waits."""
         with self._lock:
-            return min((self._due(since, who) for since, who in self._waiting.values()),
-                       default=None)
+            longest = self._longest_build()
+            return min((self._due(since, who, longest)
+                        for since, who in self._waiting.values()), default=None)
 
     def speculate(self, interrupted: Callable[[], bool]) -> int:
         """Search the pairs this robot owns that the last build left blocked (see the
@@ -334,14 +334,15 @@ class AlignmentExchange:
         return max((wall for end, wall in self._round_walls if last - end <= ROUNDS_RECENT),
                    default=0.0)
 
-    def _due(self, since: float, who: str) -> float:
-        """When a pair waiting since ``since`` for ``who`` is searched here (lock held):
-        after the patience, or once ``who`` has sent no result for ``deadline`` (or one
-        build here, if longer) while it waits: an owner with nothing to search is idle,
-        not busy, and a patience of minutes would wait for nothing."""
-        quiet = max(self.deadline, self._longest_build())
+    def _due(self, since: float, who: str, longest: float) -> float:
+        """When a pair waiting since ``since`` for ``who`` is searched here (lock held;
+        ``longest``: :meth:`_longest_build`): after the patience, or once ``who`` has sent
+        no result for ``deadline`` (or one build here, if longer) while it waits: an owner
+        with nothing to search is idle, not busy, and a patience of minutes would wait
+        for nothing."""
         silent_from = max(since, self._heard.get(who, since))
-        return min(since + self.patience(), silent_from + quiet)
+        return min(since + max(self.deadline, ROUNDS_PATIENCE * longest),
+                   silent_from + max(self.deadline, longest))
 
     # ------------------------------------------------------------ the team's side
 

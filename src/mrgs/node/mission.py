@@ -41,6 +41,8 @@ __all__ = [
     "update_latencies",
 ]
 
+log = logging.getLogger(__name__)
+
 #: Named datasets: name -> (folder relative to the shared data, bag stems). ``None``
 #: folder = bundled in the package.
 DATASETS: dict[str, tuple[str | None, tuple[str, ...]]] = {
@@ -192,9 +194,6 @@ def _free_ports(n: int) -> list[int]:
     finally:
         for s in socks:
             s.close()
-
-
-log = logging.getLogger(__name__)
 
 
 def clear_previous(out: Path, robots: Sequence[str]) -> list[str]:
