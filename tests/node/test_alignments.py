@@ -20,6 +20,7 @@ from mrgs.io.mapfile import load_image_map
 from mrgs.node.alignments import AlignmentExchange, grids_hash
 from mrgs.node.assign import pair_key
 from mrgs.wire.alignment import Member, SharedAlignment
+from mrgs.wire.compact import quantize
 
 RES = 0.05
 
@@ -415,3 +416,38 @@ def test_a_robots_pair_hashes_are_the_grids_hash_and_follow_the_cells(
     before = hashes(wa, b)
     cells[0, 0] = 100 if cells[0, 0] != 100 else 0
     assert hashes(wa, b) != before
+
+
+def test_a_duplicated_search_gives_way_to_the_owners_result(
+        crops: tuple[dict[str, OccupancyGrid], dict[str, Pose2]]) -> None:
+    """A robot searched a pair its owner was slow on (a fallback), and the owner's result
+    differs (its refresh tracked another held transform, say): the robot asks for a
+    resync, and its refresh, every pair asked anew, gives the owner's transform bit for
+    bit. A third robot's differing result neither replaces the owner's nor resyncs."""
+    maps, truth = crops
+    now = [100.0]
+    team = Team(["r0", "r1", "r2"], clock=lambda: now[0])
+    team.deliver = False
+    own = team.ex["r0"].membership.owner(pair_key(["r0"], ["r1"]))
+    other, third = (r for r in ("r0", "r1", "r2") if r != own)
+    ex, tree = team.ex[other], team.trees[other]
+    assert team.build(other, maps)            # waits for the silent owner...
+    now[0] = 106.0
+    ex.begin_round()
+    tree.retry(ex.waiting_robots())           # ...and searches it itself
+    assert not ex.end_round() and ex.counts["fallback"] == 1
+    _, mine = team.sent[-1]
+    theirs = replace(mine, transform=quantize(mine.transform @ Pose2(0.04, -0.03, 0.003)))
+    stranger = replace(mine, transform=quantize(mine.transform @ Pose2(-0.05, 0.0, 0.0)))
+    ex.received(third, stranger)              # not the owner: no resync
+    assert not ex.resync
+    ex.received(own, theirs)                  # the owner's result, a few cm away
+    assert ex.resync and ex.counts["resync"] == 1
+    ex.received(third, stranger)              # does not replace the owner's
+    assert ex.take_resync() and not ex.resync
+    ex.begin_round()
+    tree.refresh(forget=True)
+    assert not ex.end_round()
+    assert tree.complete("r0").transforms["r1"] == theirs.transform
+    assert_truth(tree, truth)
+    assert not ex.resync                      # the owner's result is now the one used

@@ -32,8 +32,8 @@ class FakeTree:
         self.calls.append("update")
         return 1
 
-    def refresh(self) -> int:
-        self.calls.append("refresh")
+    def refresh(self, forget: bool = False) -> int:
+        self.calls.append("refresh forget" if forget else "refresh")
         self.tracked = False
         return 0
 
@@ -62,6 +62,11 @@ class FakeRounds:
         self.on_change: Callable[[], None] | None = None
         self.counts: Counter[str] = Counter()
         self.deadline = 8.0
+        self.resync = False
+
+    def take_resync(self) -> bool:
+        was, self.resync = self.resync, False
+        return was
 
     def begin_round(self) -> None:
         pass
@@ -79,12 +84,19 @@ class FakeRounds:
         return 0
 
 
+def started(tree: FakeTree, rounds: FakeRounds, refresh_after: float
+            ) -> tuple[FusionWorker, queue.Queue[FusionResult]]:
+    """A running worker over the fakes, and the queue of its results."""
+    results: queue.Queue[FusionResult] = queue.Queue()
+    worker = FusionWorker(tree, None, results.put,  # type: ignore[arg-type]
+                          refresh_after=refresh_after, rounds=rounds)
+    worker.start()
+    return worker, results
+
+
 def test_a_refresh_that_waits_keeps_the_last_complete_map_until_it_completes() -> None:
     tree = FakeTree()
-    results: queue.Queue[FusionResult] = queue.Queue()
-    worker = FusionWorker(tree, None, results.put, refresh_after=0.01,  # type: ignore[arg-type]
-                          rounds=FakeRounds(tree))
-    worker.start()
+    worker, results = started(tree, FakeRounds(tree), 0.01)
     try:
         worker.submit("r0", tree.grid_, 1)
         first = results.get(timeout=30)
@@ -119,11 +131,8 @@ class AlwaysWaits(FakeRounds):
 def test_results_that_come_together_make_one_build_again() -> None:
     """Three results within the second the last build took: one build, not three."""
     tree = SlowTree()
-    results: queue.Queue[FusionResult] = queue.Queue()
     rounds = AlwaysWaits(tree)
-    worker = FusionWorker(tree, None, results.put, refresh_after=100.0,  # type: ignore[arg-type]
-                          rounds=rounds)
-    worker.start()
+    worker, results = started(tree, rounds, 100.0)
     try:
         worker.submit("r0", tree.grid_, 1)
         results.get(timeout=30)                  # the build (1 s) that waits
@@ -138,3 +147,33 @@ def test_results_that_come_together_make_one_build_again() -> None:
     finally:
         worker.stop()
     assert tree.calls == ["update", "retry pure=False"]
+
+
+class Settled(FakeRounds):
+    """Nothing waits; an owner's differing result may ask for a resync."""
+
+    def end_round(self) -> bool:
+        return False
+
+
+def test_an_owners_differing_result_makes_a_refresh_that_asks_every_pair_again() -> None:
+    """A tree that depends on no history still builds again, forgetting its memoised
+    alignments, when an owner's result replaces one it used (a duplicated search)."""
+    tree = FakeTree()
+    tree.tracked = False
+    rounds = Settled(tree)
+    worker, results = started(tree, rounds, 0.01)
+    try:
+        worker.submit("r0", tree.grid_, 1)
+        results.get(timeout=30)
+        with pytest.raises(queue.Empty):         # settled: no refresh
+            results.get(timeout=0.5)
+        rounds.resync = True
+        assert rounds.on_change is not None
+        rounds.on_change()
+        second = results.get(timeout=30)
+        with pytest.raises(queue.Empty):         # once
+            results.get(timeout=0.5)
+    finally:
+        worker.stop()
+    assert second.complete.built_after == ["update", "refresh forget"]  # type: ignore[attr-defined]

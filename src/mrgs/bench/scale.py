@@ -30,7 +30,11 @@ work: means over fusing robots, see ``--fusers``):
 * at start-up (``startup``): global alignments and trackings per robot to form the team;
 * the same after start-up (``steady``): from the end of start-up to convergence (the
   quiet-time refresh included), per map update published in that time;
-* ``converged`` and ``wall_s`` (start to convergence; inflated by the machine's load).
+* ``converged`` and ``wall_s`` (start to convergence; inflated by the machine's load);
+* ``spread``: whether the complete maps are the same map, not only alike
+  (:func:`mrgs.bench.spread.placement_spread`: placements that differ from the first
+  robot's). With ``--out``, ``n<N>/statuses.json`` keeps each robot's complete map,
+  fusion decisions and shared-alignment counters.
 """
 
 from __future__ import annotations
@@ -44,10 +48,11 @@ import tempfile
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from mrgs.bench.spread import placement_spread
 from mrgs.errors import ConfigError
 
 __all__ = ["LOGS", "ScaleConfig", "Tally", "register", "run_team", "tally"]
@@ -339,8 +344,21 @@ def run_team(scans: Any, n: int, cfg: ScaleConfig) -> dict[str, Any]:
             t.join(30)
         if temp is not None:
             shutil.rmtree(temp, ignore_errors=True)
+    fusers = [nd.cfg.robot_id for nd in nodes if nd.worker is not None]
+    if temp is None:   # kept: what each robot placed, and how it decided, for diagnosis
+        _write_statuses(folder / "statuses.json", statuses)
     return {"n": n, "converged": ok, "reason": why, "wall_s": wall, **moments, **info,
-            **_figures(n, info["fusers"], statuses, startup)}
+            **_figures(n, info["fusers"], statuses, startup),
+            "spread": placement_spread(statuses, fusers)}
+
+
+def _write_statuses(path: Path, statuses: dict[str, Any]) -> None:
+    """Each robot's complete map, fusion decisions and shared-alignment counters."""
+    doc = {r: {"complete": None if s.complete is None else asdict(s.complete),
+               "fusion": [asdict(f) for f in s.fusion], "alignments": s.alignments,
+               "versions_held": s.versions_held}
+           for r, s in sorted(statuses.items())}
+    path.write_text(json.dumps(doc))
 
 
 def _path(name: str) -> Path:

@@ -71,6 +71,10 @@ class PairFuser:
         self._checks = {k: v for k, v in self._checks.items()
                         if all((r, ver) in current for side in k[:2] for r, ver, _ in side)}
 
+    def forget(self) -> None:
+        """Forget every global alignment memoised (the aligner is asked again)."""
+        self._memo.clear()
+
     def fuse(self, a: Component, b: Component) -> Pose2 | None:
         """Transform of b's frame into a's frame if verified, else None.
 

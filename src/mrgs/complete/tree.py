@@ -227,14 +227,18 @@ class MergeTree:
         """Whether the result depends on history (tracked transforms, skipped retries)."""
         return self._pairs.tracked
 
-    def refresh(self) -> int:
+    def refresh(self, forget: bool = False) -> int:
         """Recompute every node with full alignments, ignoring tracking once.
 
         A team that tracks transforms converges on results that depend on the order the
         maps arrived in; a refresh when the stream is quiet makes every robot that holds
-        the same maps compute the same complete map again.
+        the same maps compute the same complete map again. ``forget``: ask the aligner
+        for every pair again, even of grids aligned before (shared alignments: the
+        pair's owner sent a result that differs from the one used here).
         """
         self._cache = {}
+        if forget:
+            self._pairs.forget()
         growth, self._pairs.track_growth = self._pairs.track_growth, 1.0
         self._pairs.refreshing = True
         try:

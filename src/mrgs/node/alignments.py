@@ -209,6 +209,9 @@ class AlignmentExchange:
         self._round_walls: deque[tuple[float, float]] = deque(maxlen=_ROUNDS_KEPT)  # end, s
         #: (grids hash, prior) -> tracking of a teammate's transform on those grids.
         self._tracks: OrderedDict[tuple[bytes, Pose2], AlignmentLike] = OrderedDict()
+        #: grids hash -> (accepted, transform) the tree was last given for them.
+        self._used: OrderedDict[bytes, tuple[bool, Pose2]] = OrderedDict()
+        self._resync = False
 
     # ------------------------------------------------------------ the tree's side
 
@@ -247,18 +250,24 @@ class AlignmentExchange:
         ids_a, ids_b = tuple(r for r, _, _ in sig_a), tuple(r for r, _, _ in sig_b)
         h = self._hash(a, b)
         sides = (_members(sig_a), _members(sig_b))
+        key = pair_key(ids_a, ids_b)
+        who = self.membership.owner(key)
         with self._lock:
             hint = self._exact.get(h)
             mine = self._own.get(h)
-        if mine is not None and mine[0] == sides:
+        if hint is not None and (hint[1].a, hint[1].b) != sides:
+            hint = None
+        if mine is not None and mine[0] == sides and (hint is None or hint[0] != who):
             self.counts["own_reused"] += 1
-            return mine[1]
-        if hint is not None and (hint[1].a, hint[1].b) == sides:
+            return self._used_now(h, mine[1])
+        if hint is not None:   # the owner's result first: every robot uses the same one
             out = self._use_exact(hint[0], hint[1], a, b)
-            return out if out is not None else self._search(
-                sig_a, sig_b, a, b, h, "fallback", held if pure else None)
-        key = pair_key(ids_a, ids_b)
-        who = self.membership.owner(key)
+            if out is not None:
+                return self._used_now(h, out)
+            if mine is not None and mine[0] == sides:
+                self.counts["own_reused"] += 1
+                return self._used_now(h, mine[1])
+            return self._search(sig_a, sig_b, a, b, h, "fallback", held if pure else None)
         if self._blocked & {*ids_a, *ids_b}:
             if who == self.me:
                 self._later[h] = (sig_a, sig_b, a, b, held if pure else None)
@@ -351,22 +360,31 @@ class AlignmentExchange:
         self.membership.heard(sender)
         self.counts["received"] += 1
         ids_a, ids_b = body.pair
+        key = pair_key(ids_a, ids_b)
+        owner = sender == self.membership.owner(key)
+        resync = False
         with self._lock:
             if sender in self._heard or len(self._heard) < self.membership.max_members:
                 self._heard[sender] = self._clock()
-            _lru_put(self._exact, body.grids, (sender, body), self._max)
+            prev = self._exact.get(body.grids)
+            if owner or prev is None or prev[0] != self.membership.owner(key):
+                _lru_put(self._exact, body.grids, (sender, body), self._max)
+            used = self._used.get(body.grids)
+            if owner and used is not None and used != (body.accepted, body.transform) and (
+                    body.accepted or used[0]):
+                resync = self._resync = True   # a duplicated search gave another result
+                self.counts["resync"] += 1
             if body.accepted:
                 t = body.transform
                 _lru_put(self._priors, (ids_a[0], ids_b[0]), t, self._max)
                 _lru_put(self._priors, (ids_b[0], ids_a[0]), t.inverse(), self._max)
             else:
                 _lru_put(self._negative, (ids_a, ids_b), body, self._max)
-            key = pair_key(ids_a, ids_b)
             self._waiting.pop(key, None)
             waits = key in self._seen
             if self._fell_back.pop(key, 0) is None:   # the owner came after all
                 self.counts["fallback_duplicated"] += 1
-        if waits and self.on_change is not None:
+        if (waits or resync) and self.on_change is not None:
             self.on_change()
 
     def left(self, robot: str) -> None:
@@ -411,7 +429,26 @@ class AlignmentExchange:
         out = Outcome(t, res.accepted, res.acceptance, res.overlap, res.reason, margin)
         with self._lock:
             _lru_put(self._own, h, (sides, out), self._max)
+        return self._used_now(h, out)
+
+    def _used_now(self, h: bytes, out: Outcome) -> Outcome:
+        """``out`` is what the tree gets for grids ``h`` (remembered: an owner's result
+        that differs from it later asks for a resync)."""
+        with self._lock:
+            _lru_put(self._used, h, (out.accepted, out.transform), self._max)
         return out
+
+    @property
+    def resync(self) -> bool:
+        """An owner's result came that differs from one the tree used (see
+        :meth:`received`): the tree should build again with every alignment asked anew."""
+        return self._resync
+
+    def take_resync(self) -> bool:
+        """:attr:`resync`, cleared."""
+        with self._lock:
+            was, self._resync = self._resync, False
+        return was
 
     def _use_exact(self, sender: str, body: SharedAlignment, a: OccupancyGrid,
                    b: OccupancyGrid) -> Outcome | None:

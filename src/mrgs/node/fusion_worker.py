@@ -51,6 +51,10 @@ class Rounds(Protocol):
     def waiting_robots(self) -> frozenset[str]: ...
     def next_deadline(self) -> float | None: ...
     def speculate(self, interrupted: Callable[[], bool]) -> int: ...
+    def take_resync(self) -> bool: ...
+
+    @property
+    def resync(self) -> bool: ...
 
     @property
     def deadline(self) -> float: ...
@@ -165,7 +169,8 @@ class FusionWorker:
             if left > 0.0:   # look again then: the due time moves (a busy owner's results)
                 return "recheck", min(left, self._rounds.deadline)
             return "retry", 0.0
-        if self._tree.tracked and self._refresh_after > 0:
+        resync = self._rounds is not None and self._rounds.resync
+        if (self._tree.tracked or resync) and self._refresh_after > 0:
             return "refresh", self._refresh_after
         return None, None
 
@@ -228,8 +233,9 @@ class FusionWorker:
             return bool(self._pending) or self._poked or self._stop
 
     def _refresh(self) -> int:
-        """The stream has been quiet: recompute with full alignments (order independent)."""
-        return self._tree.refresh()
+        """The stream has been quiet: recompute with full alignments (order independent),
+        every pair asked anew if an owner's result replaced one used here."""
+        return self._tree.refresh(self._rounds is not None and self._rounds.take_resync())
 
     def _retry(self) -> int:
         """A teammate's alignment came (or a deadline passed): build again, same mode."""
