@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import pytest
 
@@ -83,3 +84,51 @@ def test_the_tree_skips_a_member_pair_whose_join_is_contradicted(
     for robot, t in result.transforms.items():
         dt, dr = t.distance(truth["r0"].inverse() @ truth[robot])
         assert dt < 1e-6 and dr < 1e-6, robot
+
+
+@dataclass(frozen=True)
+class MarginAlignment(FakeAlignment):
+    margin: float = 1.0
+
+
+def _r2_r3_off(world: OccupancyGrid, wrong: float, right: float  # noqa: F811
+               ) -> tuple[MergeTree, dict[str, Pose2]]:
+    """A team of four whose pair r2-r3 aligns 3 m off with margin ``wrong`` and every
+    other pair right with margin ``right``; mosaics never verify (member pairs decide)."""
+    maps, truth = make_team(world, 4)
+    oracle = Oracle(truth)
+
+    def aligner(x: OccupancyGrid, y: OccupancyGrid) -> MarginAlignment:
+        got = oracle(x, y)
+        if {x.frame_id.split("/")[0], y.frame_id.split("/")[0]} == {"r2", "r3"}:
+            return MarginAlignment(got.transform @ Pose2(3.0, 0.0, 0.0), True, 0.97, 0.6,
+                                   "", wrong)
+        return MarginAlignment(got.transform, True, 0.99, 0.5, "", right)
+
+    tree = MergeTree(leaves_only(maps, aligner), always_ok)
+    tree.update_many(maps)
+    return tree, truth
+
+
+def test_a_weak_join_contradicted_by_stronger_pairs_is_split(
+        world: OccupancyGrid) -> None:  # noqa: F811
+    """r2 and r3 meet alone first and are joined 3 m off with margin 0.55 (no third map
+    can contradict it there); at the root every pair with r0 and r1 is right with margin
+    1.0 and refused because it contradicts the wrong member. The weak join is split,
+    each robot is placed by the strong pairs, and none is wrong."""
+    tree, truth = _r2_r3_off(world, 0.55, 1.0)
+    result = tree.complete("r0")
+    assert result.unplaced == ()
+    assert [d.source for d in tree.decisions].count("split") == 1
+    for robot, t in result.transforms.items():
+        dt, dr = t.distance(truth["r0"].inverse() @ truth[robot])
+        assert dt < 1e-6 and dr < 1e-6, robot
+
+
+def test_a_strong_join_is_not_split_by_weaker_evidence(
+        world: OccupancyGrid) -> None:  # noqa: F811
+    """The same team, but the wrong join comes with margin 1.0 and the right pairs 0.5:
+    the join check refuses them and the first join stands (r2, r3 apart from r0, r1)."""
+    tree, _ = _r2_r3_off(world, 1.0, 0.5)
+    assert "split" not in [d.source for d in tree.decisions]
+    assert sorted(sorted(c.members) for c in tree.components) == [["r0", "r1"], ["r2", "r3"]]

@@ -9,6 +9,12 @@ worst error of a placed robot's transform against the truth (relative to the ref
 robot), the fusions of the first build, and the most global alignments a single-map
 update needed in the steady state (every robot's map updated once), without and with
 tracking (the robot node's mode), against ``ceil(log2 n) + 1``.
+
+``reachable``: the robots connected to the reference robot through pairs whose maps, at
+the ground-truth placement, pass the aligner's overlap and net wall-evidence floors
+(:func:`reachable_at_truth`). A pair below them cannot be accepted even at the truth, so
+this bounds what pairwise alignment can place (a mosaic of several maps can sometimes
+do a little better).
 """
 
 from __future__ import annotations
@@ -123,8 +129,11 @@ def run_team(log: Path, n: int, seed: int = 0, resolution: float = 0.1) -> dict[
     tracking.update_many(maps)
     tracked = [tracking.update(robot, maps[robot]) for robot in sorted(maps)]
     placed = len(result.transforms)
+    reach = reachable_at_truth(maps, lambda ra, rb: relative_truth(by_name[ra], by_name[rb]),
+                               ref)
     return {
         "log": log.name, "n": n, "placed": placed, "unplaced": list(result.unplaced),
+        "reachable": len(reach), "reachable_robots": reach,
         "wrong": sum(wrong.values()), "wrong_by_component": wrong,
         "components": [sorted(c) for c in result.components],
         "max_trans_err_m": max((e[0] for e in errors.values()), default=0.0),
@@ -135,6 +144,32 @@ def run_team(log: Path, n: int, seed: int = 0, resolution: float = 0.1) -> dict[
         "fusion_bound": fusion_bound(n), "build_s": build_s,
         "acceptance": [d.acceptance for d in tree.decisions if d.accepted],
     }
+
+
+def reachable_at_truth(maps: dict[str, Any], truth: Callable[[str, str], Pose2], ref: str
+                       ) -> list[str]:
+    """Robots linked to ``ref`` by pairs that pass the overlap and evidence floors at the
+    truth (see the module docstring), ``ref`` included, sorted."""
+    from mrgs.fusion.types import FusionConfig
+    from mrgs.fusion.verify import placement_stats
+
+    cfg = FusionConfig()
+    robots = sorted(maps)
+    links: dict[str, set[str]] = {r: set() for r in robots}
+    for i, ra in enumerate(robots):
+        for rb in robots[i + 1:]:
+            s = placement_stats(maps[ra], maps[rb], truth(ra, rb))
+            cell = max(maps[ra].resolution, maps[rb].resolution)
+            if s.overlap >= cfg.min_overlap and (
+                    s.matched - s.conflicts) * cell >= cfg.min_evidence:
+                links[ra].add(rb)
+                links[rb].add(ra)
+    seen, todo = {ref}, [ref]
+    while todo:
+        for q in links[todo.pop()] - seen:
+            seen.add(q)
+            todo.append(q)
+    return sorted(seen)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -150,16 +185,21 @@ def _run(args: argparse.Namespace) -> int:
                 rows.append(run_team(_path(name), n, args.seed, args.resolution))
     table = Table(title=f"merge tree on teams split from real logs (seed {args.seed}, "
                         f"{args.resolution} m)")
-    for col in ("log", "n", "placed", "wrong", "max err m", "max err °", "fusions (build)",
-                "max fusions / update", "… with tracking", "bound", "build s"):
+    for col in ("log", "n", "placed", "reachable", "wrong", "max err m", "max err °",
+                "fusions (build)", "max / update", "… tracking", "bound", "build s"):
         table.add_column(col, justify="right")
     for r in rows:
-        table.add_row(r["log"], str(r["n"]), f"{r['placed']}/{r['n']}", str(r["wrong"]),
+        table.add_row(r["log"].split("-")[0], str(r["n"]), f"{r['placed']}/{r['n']}",
+                      str(r["reachable"]), str(r["wrong"]),
                       f"{r['max_trans_err_m']:.3f}", f"{r['max_rot_err_deg']:.2f}",
                       str(r["fusions_first_build"]), str(r["fusions_per_update_max"]),
                       str(r["fusions_per_update_tracking_max"]),
                       str(r["fusion_bound"]), f"{r['build_s']:.1f}")
     console.print(table)
+    total = sum(r["n"] for r in rows)
+    console.print(f"placed {sum(r['placed'] for r in rows)}/{total}, reachable at the truth "
+                  f"{sum(r['reachable'] for r in rows)}/{total}, wrong "
+                  f"{sum(r['wrong'] for r in rows)}")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"teams": rows}, indent=2))

@@ -60,6 +60,12 @@ class PairFuser:
         #: A refresh (set by the tree): global alignments may be tracked from held ones.
         self.refreshing = False
         self._waited = False  # an alignment of this fuse() waits for a teammate's
+        #: The runner-up margin of the alignment the last :meth:`fuse` accepted (1.0:
+        #: tracked or kept, not known).
+        self.last_margin = 1.0
+        #: The highest margin of a member pair the last :meth:`fuse` accepted but the join
+        #: check refused (0.0: none): evidence against a weaker join inside a or b.
+        self.refused = 0.0
 
     def reset(self, current: set[tuple[str, int]]) -> None:
         """A new build: forget global alignments of map versions no longer held."""
@@ -88,6 +94,7 @@ class PairFuser:
         ids_a, ids_b = tuple(sorted(a.members)), tuple(sorted(b.members))
         sizes = (self._size(a), self._size(b))
         self._waited = False
+        self.last_margin, self.refused = 1.0, 0.0
         failed = self._failed.get((ids_a, ids_b))
         if failed is not None and self.track_growth > 1.0 and all(
                 now <= self.track_growth * then
@@ -158,6 +165,7 @@ class PairFuser:
                             self._held.prior(a, b, self.track_growth, False, any_version=True))
         if res.accepted:
             t = res.transform
+            self.last_margin = float(getattr(res, "margin", 1.0))
             self._held.remember(a, b, t)
             self.stats.record(FusionDecision(
                 ids_a, ids_b, True, res.acceptance, res.overlap, "", "align"))
@@ -199,10 +207,13 @@ class PairFuser:
             if res.accepted:
                 t = a.members[ra] @ res.transform @ b.members[rb].inverse()
                 why = self._contradiction(a, b, t, (ra, rb))
+                margin = float(getattr(res, "margin", 1.0))
                 if why:
+                    self.refused = max(self.refused, margin)
                     self.stats.record(FusionDecision(
                         (ra,), (rb,), False, res.acceptance, res.overlap, why, "join-check"))
                     continue
+                self.last_margin = margin
                 self._held.remember(a, b, t)
                 return t
         return None

@@ -52,8 +52,10 @@ from mrgs.complete.types import (
     AlignmentLike,
     Component,
     FusionDecision,
+    Join,
     Leaf,
     NodeKey,
+    Part,
     Scorer,
     Stats,
     Tracker,
@@ -322,7 +324,15 @@ class MergeTree:
 
     def _join(self, left: tuple[Component, ...], right: tuple[Component, ...]
               ) -> tuple[Component, ...]:
-        return join_sides(left, right, self._pairs.fuse, self._combine)
+        self._banned: set[tuple[frozenset[str], frozenset[str]]] = set()
+        return join_sides(left, right, self._fuse, self._combine, self._split)
+
+    def _fuse(self, a: Component, b: Component) -> Pose2 | None:
+        """:meth:`PairFuser.fuse`, except for the parts of a join split in this node."""
+        if self._banned and (frozenset(a.members), frozenset(b.members)) in self._banned:
+            self._pairs.refused = 0.0
+            return None
+        return self._pairs.fuse(a, b)
 
     def _combine(self, a: Component, b: Component, t: Pose2) -> Component:
         members = dict(a.members)
@@ -331,7 +341,45 @@ class MergeTree:
         frame = min(members)
         to_frame = members[frame].inverse()
         members = {r: to_frame @ m for r, m in sorted(members.items())}
-        return Component(frame, members, self._render(members, frame))
+        join = Join(self._pairs.last_margin, (a.part, b.part))
+        return Component(frame, members, self._render(members, frame), join)
+
+    def _split(self, a: Component, b: Component) -> tuple[int, list[Component]] | None:
+        """After ``fuse(a, b)`` failed: split a or b at its weakest join, if a member
+        pair's alignment that the join check refused had a higher runner-up margin than
+        that join; the pieces are the join's two parts and every part that was joined
+        on top of it (each placed as it was within itself).
+
+        The join check can only refuse the newcomer: a pair of single robots joined by
+        a symmetric building's twin placement (the ACES loop, margin 0.56) has no third
+        map to contradict it, and every right pair that comes later (margin 1.0) is then
+        refused because it contradicts the wrong member. Of two verified alignments that
+        contradict each other, this keeps the one that stands further above its own
+        runner-up (the seed's tree, §4.4, has no way back from a wrong join)."""
+        refused = self._pairs.refused
+        weak = [(j.margin, side, j) for side, c in enumerate((a, b))
+                if (j := _weakest(c.part)) is not None and j.margin < refused]
+        if not weak:
+            return None
+        margin, side, join = min(weak, key=lambda w: (w[0], w[1]))
+        pieces = _pieces((a, b)[side].part, join)
+        assert pieces is not None
+        p, q = join.parts
+        self._banned.add((frozenset(p.members), frozenset(q.members)))
+        self._banned.add((frozenset(q.members), frozenset(p.members)))
+        self._stats.record(FusionDecision(
+            tuple(sorted(p.members)), tuple(sorted(q.members)), False, 0.0, 0.0,
+            f"split: a refused member pair had margin {refused:.2f} > this join's "
+            f"{margin:.2f}", "split"))
+        return side, [self._component(x) for x in pieces]
+
+    def _component(self, part: Part) -> Component:
+        """A part of a split component, with its grid (rendered as any component's)."""
+        if len(part.members) == 1:
+            r = part.frame
+            return Component(r, {r: Pose2()}, self._leaves[r].grid)
+        return Component(part.frame, part.members, self._render(part.members, part.frame),
+                         part.join)
 
     def _render(self, members: Mapping[str, Pose2], frame: str) -> OccupancyGrid:
         """The members' original maps rendered in ``frame``'s map frame, once per set of
@@ -359,3 +407,29 @@ class MergeTree:
 def placed_sets(result: CompleteMap) -> Iterable[tuple[str, ...]]:
     """The components of a result, largest first."""
     return sorted(result.components, key=lambda c: (-len(c), c))
+
+
+def _weakest(part: Part) -> Join | None:
+    """The join of lowest margin in the making of ``part`` (the first of equals)."""
+    if part.join is None:
+        return None
+    best = part.join
+    for sub in part.join.parts:
+        j = _weakest(sub)
+        if j is not None and j.margin < best.margin:
+            best = j
+    return best
+
+
+def _pieces(part: Part, join: Join) -> list[Part] | None:
+    """``part`` without ``join`` and every join made on top of it; None if ``join`` is
+    not in its making."""
+    if part.join is None:
+        return None
+    if part.join is join:
+        return list(join.parts)
+    for k, sub in enumerate(part.join.parts):
+        got = _pieces(sub, join)
+        if got is not None:
+            return [*got, part.join.parts[1 - k]]
+    return None

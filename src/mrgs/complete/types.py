@@ -13,8 +13,8 @@ import numpy as np
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 
-__all__ = ["Aligner", "AlignmentLike", "Component", "FusionDecision", "Good", "Leaf",
-           "NodeKey", "Scorer", "Sig", "Stats", "Tracker", "known_cells"]
+__all__ = ["Aligner", "AlignmentLike", "Component", "FusionDecision", "Good", "Join", "Leaf",
+           "NodeKey", "Part", "Scorer", "Sig", "Stats", "Tracker", "known_cells"]
 
 
 class AlignmentLike(Protocol):
@@ -40,17 +40,42 @@ Tracker = Callable[[OccupancyGrid, OccupancyGrid, Pose2], AlignmentLike]
 
 
 @dataclass(frozen=True)
+class Join:
+    """How a component was made: its two parts (frame and members, as they were) and the
+    runner-up margin of the alignment that joined them (1.0 when not known)."""
+
+    margin: float
+    parts: tuple[Part, Part]
+
+
+@dataclass(frozen=True)
+class Part:
+    """A component without its grid (re-rendered when a weak join is split)."""
+
+    frame: str
+    members: Mapping[str, Pose2]
+    join: Join | None = None
+
+
+@dataclass(frozen=True)
 class Component:
-    """Robots placed together: member map frame -> component frame (the lowest id's)."""
+    """Robots placed together: member map frame -> component frame (the lowest id's).
+    ``join``: the join that made it (``None`` for one robot)."""
 
     frame: str
     members: Mapping[str, Pose2]
     grid: OccupancyGrid
+    join: Join | None = None
 
     @property
     def size(self) -> int:
         """Number of robots in the component."""
         return len(self.members)
+
+    @property
+    def part(self) -> Part:
+        """This component without its grid."""
+        return Part(self.frame, self.members, self.join)
 
 
 @dataclass(frozen=True)
