@@ -33,8 +33,8 @@ work: means over fusing robots, see ``--fusers``):
 * ``converged`` and ``wall_s`` (start to convergence; inflated by the machine's load);
 * ``spread``: whether the complete maps are the same map, not only alike
   (:func:`mrgs.bench.spread.placement_spread`: placements that differ from the first
-  robot's). With ``--out``, ``n<N>/statuses.json`` keeps each robot's complete map,
-  fusion decisions and shared-alignment counters.
+  robot's). With ``--json PATH``, ``PATH.n<N>.statuses.json`` keeps each robot's complete
+  map, fusion decisions and shared-alignment counters.
 """
 
 from __future__ import annotations
@@ -80,6 +80,7 @@ class ScaleConfig:
     share_deadline: float | None = None  # the nodes' (0: no shared alignments); None: default
     out: Path | None = None    # robots' output folders (None: a temporary one, maps only)
     progress: float = 30.0     # seconds between progress lines (0: none)
+    statuses: Path | None = None  # where to write the final statuses (n<N> in the name)
 
 
 @dataclass(frozen=True)
@@ -345,8 +346,8 @@ def run_team(scans: Any, n: int, cfg: ScaleConfig) -> dict[str, Any]:
         if temp is not None:
             shutil.rmtree(temp, ignore_errors=True)
     fusers = [nd.cfg.robot_id for nd in nodes if nd.worker is not None]
-    if temp is None:   # kept: what each robot placed, and how it decided, for diagnosis
-        _write_statuses(folder / "statuses.json", statuses)
+    if cfg.statuses is not None:   # what each robot placed, and how it decided
+        _write_statuses(cfg.statuses.with_name(f"{cfg.statuses.stem}.n{n}.json"), statuses)
     return {"n": n, "converged": ok, "reason": why, "wall_s": wall, **moments, **info,
             **_figures(n, info["fusers"], statuses, startup),
             "spread": placement_spread(statuses, fusers)}
@@ -416,7 +417,9 @@ def _run(args: argparse.Namespace) -> int:
     sizes = _sizes(args.robots)
     cfg = ScaleConfig(_path(args.log), args.maps, args.every, args.resolution, args.replay_s,
                       args.timeout, out=args.out, fusers=args.fusers,
-                      share_deadline=args.share_deadline)
+                      share_deadline=args.share_deadline,
+                      statuses=None if args.json is None else args.json.with_suffix(
+                          ".statuses.json"))
     console = Console(width=200)
     scans = _read(cfg.log)
     rows = {}

@@ -209,7 +209,8 @@ class PairFuser:
                 why = self._contradiction(a, b, t, (ra, rb))
                 margin = float(getattr(res, "margin", 1.0))
                 if why:
-                    self.refused = max(self.refused, margin)
+                    if not getattr(res, "volatile", False):  # a search's margin, not a track's
+                        self.refused = max(self.refused, margin)
                     self.stats.record(FusionDecision(
                         (ra,), (rb,), False, res.acceptance, res.overlap, why, "join-check"))
                     continue

@@ -146,6 +146,8 @@ class MergeTree:
         self._renders: OrderedDict[tuple[str, tuple[tuple[str, int, Pose2], ...]],
                                    OccupancyGrid] = OrderedDict()
         self._render_cells = 0
+        #: Parts of joins split in the node being joined (not fused again there).
+        self._banned: set[tuple[frozenset[str], frozenset[str]]] = set()
 
     @property
     def robots(self) -> tuple[str, ...]:
@@ -324,7 +326,7 @@ class MergeTree:
 
     def _join(self, left: tuple[Component, ...], right: tuple[Component, ...]
               ) -> tuple[Component, ...]:
-        self._banned: set[tuple[frozenset[str], frozenset[str]]] = set()
+        self._banned = set()
         return join_sides(left, right, self._fuse, self._combine, self._split)
 
     def _fuse(self, a: Component, b: Component) -> Pose2 | None:
@@ -357,6 +359,8 @@ class MergeTree:
         contradict each other, this keeps the one that stands further above its own
         runner-up (the seed's tree, §4.4, has no way back from a wrong join)."""
         refused = self._pairs.refused
+        if refused <= 0.0:
+            return None
         weak = [(j.margin, side, j) for side, c in enumerate((a, b))
                 if (j := _weakest(c.part)) is not None and j.margin < refused]
         if not weak:
