@@ -128,12 +128,12 @@ except socket.timeout:
 print(n)
 """
 _UDP_SENDER = """
-import socket, sys, time
+import socket, sys, threading
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 for i in range(2000):
     s.sendto(b"x", (sys.argv[1], 9999))
-    if i % 100 == 0:
-        time.sleep(0.01)
+    if i % 100 == 0:   # pacing: bursts of 100 datagrams
+        threading.Event().wait(0.01)
 for _ in range(50):
     s.sendto(b"end", (sys.argv[1], 9999))
 """
@@ -225,10 +225,14 @@ def test_one_link_of_a_two_link_host_is_shaped_dropped_counted_and_cut(netns_ok:
         assert '"r-0"' not in rules and '"eth0"' not in rules
         before = lab.link_bytes("r", "wan")
         target = lab.host("r").addresses[1]
-        # one datagram first (address resolution), then 20 spaced below the shaped rate
-        send = ("import socket, time; s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); "
-                f"s.sendto(b'x', ('{target}', 9)); time.sleep(0.5); "
-                f"[(s.sendto(b'x' * 1000, ('{target}', 9)), time.sleep(0.02)) "
+        # one datagram first, until the address is resolved (the neighbour table says
+        # so, 5 s at most), then 20 spaced below the shaped rate (pacing, not a wait)
+        send = ("import socket, threading, time; "
+                "s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM); "
+                f"s.sendto(b'x', ('{target}', 9)); end = time.monotonic() + 5; "
+                f"[threading.Event().wait(0.01) for _ in iter(lambda: '{target} ' in "
+                "open('/proc/net/arp').read() or time.monotonic() > end, True)]; "
+                f"[(s.sendto(b'x' * 1000, ('{target}', 9)), threading.Event().wait(0.02)) "
                 "for _ in range(20)]")
         lab.exec("b", [sys.executable, "-c", send])
         after = lab.link_bytes("r", "wan")

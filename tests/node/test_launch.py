@@ -29,7 +29,7 @@ LINUX = sys.platform.startswith("linux")
 
 #: A stand-in robot: arms the parent watch as ``mrgs robot`` does, then waits.
 _CHILD = textwrap.dedent("""
-    import os, signal, sys, time
+    import os, signal, sys, threading
     from mrgs.node import launch
     if sys.argv[1] == "lifeline":      # only the pipe: no parent-death signal
         launch._set_parent_death_signal = lambda signum: False
@@ -48,18 +48,18 @@ _CHILD = textwrap.dedent("""
     else:
         launch.watch_parent()
     print("ready", flush=True)
-    time.sleep(60)
+    threading.Event().wait(60)   # alive until the test stops it
 """)
 
 #: A launcher process that starts one stand-in robot and prints its pid.
 _LAUNCHER = textwrap.dedent("""
-    import sys, time
+    import sys, threading
     from pathlib import Path
     from mrgs.node.launch import TeamLauncher
     t = TeamLauncher(Path(sys.argv[1]))
     p = t.start("r1", [sys.executable, "-c", sys.argv[2], sys.argv[3]])
     print(p.pid, flush=True)
-    time.sleep(60)
+    threading.Event().wait(60)   # alive until the test stops it
 """)
 
 
