@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import zlib
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -58,6 +59,11 @@ def parse_tag(tag: str) -> tuple[int, int]:
 def pose_dict(p: Pose2) -> dict[str, float]:
     """``{"x": .., "y": .., "theta": ..}``."""
     return {"x": p.x, "y": p.y, "theta": p.theta}
+
+
+def pose_from_dict(d: Mapping[str, float]) -> Pose2:
+    """The pose of a :func:`pose_dict`."""
+    return Pose2(float(d["x"]), float(d["y"]), float(d["theta"]))
 
 
 @dataclass

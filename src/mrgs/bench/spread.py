@@ -15,17 +15,13 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from mrgs.geometry import Pose2
+from mrgs.status import pose_from_dict
 
 __all__ = ["EXACT_M", "EXACT_RAD", "placement_spread"]
 
 #: Placements closer than this are the same (the wire's compact pose rounds finer).
 EXACT_M = 1e-3
 EXACT_RAD = 1e-3
-
-
-def _pose(d: Mapping[str, float]) -> Pose2:
-    return Pose2(float(d["x"]), float(d["y"]), float(d["theta"]))
 
 
 def placement_spread(statuses: Mapping[str, Any], fusers: list[str] | None = None
@@ -47,19 +43,19 @@ def placement_spread(statuses: Mapping[str, Any], fusers: list[str] | None = Non
     ref = statuses[first].complete.transforms
     if first not in ref:
         return out
-    anchor = _pose(ref[first]).inverse()
-    theirs = {q: anchor @ _pose(t) for q, t in ref.items()}
+    anchor = pose_from_dict(ref[first]).inverse()
+    theirs = {q: anchor @ pose_from_dict(t) for q, t in ref.items()}
     rows: list[tuple[float, float, str, str]] = []
     for r in ids[1:]:
         c = statuses[r].complete
         if c is None or first not in c.transforms:
             continue
         out["compared"] += 1
-        mine = _pose(c.transforms[first]).inverse()
+        mine = pose_from_dict(c.transforms[first]).inverse()
         for q, t in c.transforms.items():
             if q not in theirs:
                 continue
-            shift, turn = (mine @ _pose(t)).distance(theirs[q])
+            shift, turn = (mine @ pose_from_dict(t)).distance(theirs[q])
             if shift > EXACT_M or turn > EXACT_RAD:
                 rows.append((shift, turn, r, q))
     rows.sort(reverse=True)

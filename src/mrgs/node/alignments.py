@@ -251,13 +251,13 @@ class AlignmentExchange:
         h = self._hash(a, b)
         sides = (_members(sig_a), _members(sig_b))
         key = pair_key(ids_a, ids_b)
-        who = self.membership.owner(key)
         with self._lock:
             hint = self._exact.get(h)
             mine = self._own.get(h)
         if hint is not None and (hint[1].a, hint[1].b) != sides:
             hint = None
-        if mine is not None and mine[0] == sides and (hint is None or hint[0] != who):
+        if mine is not None and mine[0] == sides and (
+                hint is None or hint[0] != self.membership.owner(key)):
             self.counts["own_reused"] += 1
             return self._used_now(h, mine[1])
         if hint is not None:   # the owner's result first: every robot uses the same one
@@ -268,6 +268,7 @@ class AlignmentExchange:
                 self.counts["own_reused"] += 1
                 return self._used_now(h, mine[1])
             return self._search(sig_a, sig_b, a, b, h, "fallback", held if pure else None)
+        who = self.membership.owner(key)
         if self._blocked & {*ids_a, *ids_b}:
             if who == self.me:
                 self._later[h] = (sig_a, sig_b, a, b, held if pure else None)
@@ -361,13 +362,14 @@ class AlignmentExchange:
         self.counts["received"] += 1
         ids_a, ids_b = body.pair
         key = pair_key(ids_a, ids_b)
-        owner = sender == self.membership.owner(key)
+        who = self.membership.owner(key)
+        owner = sender == who
         resync = False
         with self._lock:
             if sender in self._heard or len(self._heard) < self.membership.max_members:
                 self._heard[sender] = self._clock()
             prev = self._exact.get(body.grids)
-            if owner or prev is None or prev[0] != self.membership.owner(key):
+            if owner or prev is None or prev[0] != who:
                 _lru_put(self._exact, body.grids, (sender, body), self._max)
             used = self._used.get(body.grids)
             if owner and used is not None and used != (body.accepted, body.transform) and (

@@ -26,7 +26,7 @@ from mrgs.datasets import bundled, bundled_dir, shared_data_dir
 from mrgs.errors import ConfigError, DataError
 from mrgs.node import launch
 from mrgs.node.launch import TeamLauncher
-from mrgs.status import RobotStatus, parse_tag
+from mrgs.status import RobotStatus, parse_tag, pose_from_dict
 
 __all__ = [
     "DATASETS",
@@ -286,20 +286,14 @@ def maps_agree(statuses: dict[str, RobotStatus], fusers: Sequence[str],
             grids = [load_map(folder / f"{q}.yaml") for q in robots]
         except DataError as exc:
             return False, f"{r}'s local maps are not all written yet ({exc})"
-        to_r = _pose(cb.transforms[first])
-        view = render_mosaic(grids, [to_r @ _pose(ca.transforms[q]) for q in robots],
+        to_r = pose_from_dict(cb.transforms[first])
+        view = render_mosaic(grids, [to_r @ pose_from_dict(ca.transforms[q]) for q in robots],
                              resolution=grids[0].resolution)
         acceptance, _ = score(load_map(cb.path), view, _identity())
         if acceptance < AGREEMENT:
             return False, (f"complete maps of {first} and {r} agree only "
                            f"{acceptance:.3f} < {AGREEMENT}")
     return True, ""
-
-
-def _pose(d: dict[str, float]) -> Any:
-    from mrgs.geometry import Pose2
-
-    return Pose2(d["x"], d["y"], d["theta"])
 
 
 def _identity() -> Any:
