@@ -7,13 +7,14 @@ from dataclasses import dataclass
 
 import pytest
 
-from mrgs.complete.join_check import contradiction
+from mrgs.complete.join_check import contradiction, corroborated
 from mrgs.complete.tree import MergeTree
-from mrgs.complete.types import Component, Leaf
+from mrgs.complete.types import Component, Join, Leaf
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 
 from .test_tree import (  # noqa: F401
+    RES,
     FakeAlignment,
     Oracle,
     always_ok,
@@ -132,3 +133,49 @@ def test_a_strong_join_is_not_split_by_weaker_evidence(
     tree, _ = _r2_r3_off(world, 1.0, 0.5)
     assert "split" not in [d.source for d in tree.decisions]
     assert sorted(sorted(c.members) for c in tree.components) == [["r0", "r1"], ["r2", "r3"]]
+
+
+def test_a_join_that_a_cycle_confirms_is_not_split_by_one_refused_pair(
+        world: OccupancyGrid) -> None:  # noqa: F811
+    """r3 joins {r0, r1, r2} right with margin 0.5, and each of its three pairs across
+    that join agrees on the robots' own maps (cycles confirm it). r4 maps r0's area
+    again; its pairs come 3 m off with margin 0.9 (with r3: rejected), and the other
+    members refuse them. The refused pair outscores the join's margin, but one
+    contradicted pair is weaker evidence than a cycle of verified ones: nothing is
+    split, and r4 stays apart (Seattle split 8 ways had this shape)."""
+    maps, truth = make_team(world, 4)
+    frame = Pose2(5.0, -7.0, 1.0)
+    maps["r4"] = OccupancyGrid(maps["r0"].data, RES,
+                               frame.inverse() @ truth["r0"] @ maps["r0"].origin, "r4/map")
+    truth["r4"] = frame
+    oracle = Oracle(truth)
+
+    def aligner(x: OccupancyGrid, y: OccupancyGrid) -> MarginAlignment:
+        got = oracle(x, y)
+        names = {x.frame_id.split("/")[0], y.frame_id.split("/")[0]}
+        if "r4" in names:
+            off = Pose2(3.0, 0.0, 0.0)
+            t = got.transform @ off if y.frame_id.startswith("r4") else off @ got.transform
+            return MarginAlignment(t, "r3" not in names, 0.9, 0.5, "", 0.9)
+        return MarginAlignment(got.transform, True, 0.99, 0.5, "",
+                               0.5 if "r3" in names else 1.0)
+
+    tree = MergeTree(leaves_only(maps, aligner), always_ok)
+    tree.update_many(maps)
+    sources = [d.source for d in tree.decisions]
+    assert "join-check" in sources, "the wrong pairs must be refused for this test to bite"
+    assert "split" not in sources
+    assert sorted(sorted(c.members) for c in tree.components) == [
+        ["r0", "r1", "r2", "r3"], ["r4"]]
+    top = max(tree.components, key=lambda c: c.size)
+    assert top.join is not None
+    assert corroborated(_leaves(maps), top.members, top.join)
+
+
+def test_a_join_no_second_pair_confirms_is_not_corroborated(
+        world: OccupancyGrid) -> None:  # noqa: F811
+    """Two lone robots joined by their own pair: nothing else can confirm it."""
+    maps, truth = make_team(world, 2)
+    a, b = _component(["r0"], truth, maps), _component(["r1"], truth, maps)
+    members = {"r0": Pose2(), "r1": truth["r0"].inverse() @ truth["r1"]}
+    assert not corroborated(_leaves(maps), members, Join(0.5, (a.part, b.part)))

@@ -18,12 +18,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from mrgs.complete.types import Component, Leaf
+from mrgs.complete.types import Component, Join, Leaf
 from mrgs.fusion.types import FusionConfig
 from mrgs.fusion.verify import placement_stats
 from mrgs.geometry import Pose2
 
-__all__ = ["contradiction"]
+__all__ = ["contradiction", "corroborated"]
 
 #: Most cross pairs scored per join (largest maps first).
 MAX_PAIRS = 64
@@ -64,3 +64,39 @@ def contradiction(leaves: Mapping[str, Leaf], a: Component, b: Component, t: Pos
     return (f"join by {used[0]}-{used[1]} contradicted by the other members: "
             f"{conflicts:.1f} m of wall on free space, consistency {consistency:.2f} "
             f"< {cfg.min_consistency:g}")
+
+
+def corroborated(leaves: Mapping[str, Leaf], members: Mapping[str, Pose2], join: Join,
+                 config: FusionConfig | None = None) -> bool:
+    """Whether a join inside a component is backed by two or more member pairs across it.
+
+    ``members``: every member placed in the component's frame; ``join``: one of the joins
+    that made it. A cross pair backs the join when the two robots' own maps, placed as
+    the component places them, pass the aligner's net-evidence and consistency floors.
+    One such pair is the alignment that made the join (or a mosaic's stand-in for it); a
+    second is an independent check that closes a cycle through the join (the cycle
+    consistency of Jiang et al. 2017, on the robots' own maps). A corroborated join is
+    not split by one contradicted pair: on Seattle split 8 ways, a wrong pair of margin
+    0.91 was refused against three robots and would otherwise have dissolved joins that
+    two right pairs each confirmed.
+    """
+    cfg = config if config is not None else FusionConfig()
+    p, q = join.parts
+
+    def size(r: str) -> int:
+        return leaves[r].known
+
+    pairs = sorted(((rp, rq) for rp in p.members for rq in q.members),
+                   key=lambda x: (-size(x[0]) - size(x[1]), x))[:MAX_PAIRS]
+    backing = 0
+    for rp, rq in pairs:
+        lp, lq = leaves[rp], leaves[rq]
+        s = placement_stats(lp.grid, lq.grid, members[rp].inverse() @ members[rq])
+        cell = max(lp.grid.resolution, lq.grid.resolution)
+        matched, conflicts = s.matched * cell, s.conflicts * cell
+        if matched - conflicts >= cfg.min_evidence and matched >= cfg.min_consistency * (
+                matched + conflicts):
+            backing += 1
+            if backing >= 2:
+                return True
+    return False

@@ -44,6 +44,7 @@ from collections import OrderedDict
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
+from mrgs.complete.join_check import corroborated
 from mrgs.complete.joins import join_sides
 from mrgs.complete.mosaic import render_mosaic
 from mrgs.complete.pairs import PairFuser
@@ -148,6 +149,9 @@ class MergeTree:
         self._render_cells = 0
         #: Parts of joins split in the node being joined (not fused again there).
         self._banned: set[tuple[frozenset[str], frozenset[str]]] = set()
+        #: (join, members of its component) -> corroborated, for the node being built.
+        self._corroborated: dict[tuple[int, tuple[tuple[str, Pose2], ...]],
+                                 tuple[Join, bool]] = {}
 
     @property
     def robots(self) -> tuple[str, ...]:
@@ -327,6 +331,7 @@ class MergeTree:
     def _join(self, left: tuple[Component, ...], right: tuple[Component, ...]
               ) -> tuple[Component, ...]:
         self._banned = set()
+        self._corroborated = {}
         return join_sides(left, right, self._fuse, self._combine, self._split)
 
     def _fuse(self, a: Component, b: Component) -> Pose2 | None:
@@ -357,15 +362,24 @@ class MergeTree:
         map to contradict it, and every right pair that comes later (margin 1.0) is then
         refused because it contradicts the wrong member. Of two verified alignments that
         contradict each other, this keeps the one that stands further above its own
-        runner-up (the seed's tree, §4.4, has no way back from a wrong join)."""
+        runner-up (the seed's tree, §4.4, has no way back from a wrong join).
+
+        A join that two or more member pairs across it confirm on their own maps
+        (:func:`corroborated`: it closes a cycle) is not split, nor is any join below it,
+        whose split would undo it: one refused pair of high margin is weaker evidence
+        than a cycle of verified pairs (Seattle split 8 ways: a wrong pair of margin 0.91
+        against joins each confirmed by two right pairs)."""
         refused = self._pairs.refused
         if refused <= 0.0:
             return None
-        weak = [(j.margin, side, j) for side, c in enumerate((a, b))
-                if (j := _weakest(c.part)) is not None and j.margin < refused]
-        if not weak:
+        weak = sorted(((j.margin, side, k, j, path) for side, c in enumerate((a, b))
+                       for k, (j, path) in enumerate(_joins(c.part)) if j.margin < refused),
+                      key=lambda w: w[:3])
+        found = next(((m, side, j) for m, side, _, j, path in weak
+                      if not any(self._backed((a, b)[side], x) for x in path)), None)
+        if found is None:
             return None
-        margin, side, join = min(weak, key=lambda w: (w[0], w[1]))
+        margin, side, join = found
         pieces = _pieces((a, b)[side].part, join)
         assert pieces is not None
         p, q = join.parts
@@ -376,6 +390,15 @@ class MergeTree:
             f"split: a refused member pair had margin {refused:.2f} > this join's "
             f"{margin:.2f}", "split"))
         return side, [self._component(x) for x in pieces]
+
+    def _backed(self, c: Component, join: Join) -> bool:
+        """:func:`corroborated` for a join inside ``c``, once per build of a node."""
+        key = (id(join), tuple(sorted(c.members.items())))
+        got = self._corroborated.get(key)
+        if got is None or got[0] is not join:   # an id is unique only while its join lives
+            got = self._corroborated[key] = (join, corroborated(self._leaves, c.members,
+                                                                join))
+        return got[1]
 
     def _component(self, part: Part) -> Component:
         """A part of a split component, with its grid (rendered as any component's)."""
@@ -413,16 +436,13 @@ def placed_sets(result: CompleteMap) -> Iterable[tuple[str, ...]]:
     return sorted(result.components, key=lambda c: (-len(c), c))
 
 
-def _weakest(part: Part) -> Join | None:
-    """The join of lowest margin in the making of ``part`` (the first of equals)."""
+def _joins(part: Part, above: tuple[Join, ...] = ()) -> list[tuple[Join, tuple[Join, ...]]]:
+    """Every join in the making of ``part``, each with the joins from it up to the top
+    (itself included: what splitting it undoes)."""
     if part.join is None:
-        return None
-    best = part.join
-    for sub in part.join.parts:
-        j = _weakest(sub)
-        if j is not None and j.margin < best.margin:
-            best = j
-    return best
+        return []
+    path = (part.join, *above)
+    return [(part.join, path)] + [x for sub in part.join.parts for x in _joins(sub, path)]
 
 
 def _pieces(part: Part, join: Join) -> list[Part] | None:
