@@ -8,14 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrgs.bench.scale import GatedRun, _sizes, tally, work
+from mrgs.bench.scale import GatedRun, _sizes, agreed_components, tally, work
 from mrgs.bench.scale_report import growth
 from mrgs.cli.main import main
 from mrgs.errors import ConfigError
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 from mrgs.node.sources import SourceMap, SourcePose
-from mrgs.status import RobotStatus
+from mrgs.status import CompleteStatus, RobotStatus
 
 
 def _grid() -> OccupancyGrid:
@@ -44,6 +44,27 @@ def test_gated_run_stops_on_abort() -> None:
     gate, abort = threading.Event(), threading.Event()
     abort.set()
     assert list(GatedRun(items, gate, abort, 1.0, 1.0)) == items[:1]
+
+
+def _placing(placed: dict[str, list[str]], robots: set[str]) -> dict[str, RobotStatus]:
+    return {r: RobotStatus(robot=r, complete=CompleteStatus(
+        reference=r, placed=sorted(p), unplaced=sorted(robots - set(p))))
+        for r, p in placed.items()}
+
+
+def test_start_up_is_over_when_the_team_agrees_on_its_components() -> None:
+    robots = {"a", "b", "c", "d"}
+    apart = {"a": ["a", "b", "c"], "b": ["a", "b", "c"], "c": ["a", "b", "c"], "d": ["d"]}
+    assert agreed_components(_placing(apart, robots), robots), "d aligns with nobody"
+    lagging = {**apart, "c": ["c"]}   # a and b place c, c has not caught up
+    assert not agreed_components(_placing(lagging, robots), robots)
+    alone = {r: [r] for r in robots}
+    assert agreed_components(_placing(alone, robots), robots)
+    missing = _placing(apart, robots)
+    missing["a"].complete.unplaced = []   # a's map was built before d's map came
+    assert not agreed_components(missing, robots)
+    missing["a"].complete = None
+    assert not agreed_components(missing, robots)
 
 
 def test_tally_sums_robot_counters() -> None:

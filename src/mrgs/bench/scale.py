@@ -10,8 +10,9 @@ every ``every`` scans; the nodes talk over one in-memory hub
 tree, tracker and aligner. Every robot publishes every map (``DamPolicy.every_map``).
 
 Two phases. **Start-up**: every robot publishes its first map at once, and the team
-forms: it ends when every robot has placed every robot (or, if some cannot be placed,
-when every robot holds every first map and its fusion thread is idle). **Steady state**:
+forms: it ends when every robot has placed every robot, or, if some cannot be placed,
+when every robot holds every first map and the team agrees on its components
+(:func:`agreed_components`) or every fusion thread is idle. **Steady state**:
 the rest of each run is replayed, paced to last ``--replay-s`` seconds whatever n (so
 the team publishes its ``n × (maps - 1)`` further updates in about the same time; a
 fusion thread that falls behind merges only the newest map of each robot). The team has
@@ -55,7 +56,7 @@ from typing import Any
 from mrgs.bench.spread import placement_spread
 from mrgs.errors import ConfigError
 
-__all__ = ["LOGS", "ScaleConfig", "Tally", "register", "run_team", "tally"]
+__all__ = ["LOGS", "ScaleConfig", "Tally", "agreed_components", "register", "run_team", "tally"]
 
 #: Corrected logs of the shared collection (name -> relative path).
 LOGS: dict[str, str] = {
@@ -209,15 +210,37 @@ def _shares(cfg: ScaleConfig) -> bool:
 
 
 def _formed(nodes: list[Any], statuses: dict[str, Any]) -> bool:
-    """Start-up is over: every fusing robot placed every robot, or holds every robot's
-    first map and has nothing left to fuse."""
+    """Start-up is over: every fusing robot holds every robot's first map and either
+    placed every robot, or has nothing left to fuse, or the fusers agree on who is
+    placed with whom (:func:`agreed_components`) with no pair left waiting for a
+    teammate's search."""
     robots = set(statuses)
     fusers = [nd for nd in nodes if nd.worker is not None]
-    sts = [statuses[nd.cfg.robot_id] for nd in fusers]
-    if all(s.complete is not None and robots <= set(s.complete.placed) for s in sts):
+    sts = {nd.cfg.robot_id: statuses[nd.cfg.robot_id] for nd in fusers}
+    if all(s.complete is not None and robots <= set(s.complete.placed) for s in sts.values()):
         return True
-    return all(robots <= set(s.versions_held) for s in sts) and all(
-        nd.worker.idle() for nd in fusers)
+    if not all(robots <= set(s.versions_held) for s in sts.values()):
+        return False
+    if all(nd.worker.idle() for nd in fusers):
+        return True
+    return not any(nd.worker.waiting() for nd in fusers) and agreed_components(sts, robots)
+
+
+def agreed_components(statuses: dict[str, Any], robots: set[str]) -> bool:
+    """Whether the fusing robots' complete maps were each built with every robot's map
+    (placed or not) and partition the team the same way: each robot's map places exactly
+    the robots whose maps place it.
+
+    A robot whose first map aligns with nobody's (on Freiburg 079 split 64 ways, r21 and
+    r61) can never be placed at start-up, and 64 fusion threads are almost never idle
+    all at once; the team has still formed once it agrees on its components."""
+    placed: dict[str, frozenset[str]] = {}
+    for r, s in statuses.items():
+        c = s.complete
+        if c is None or not robots <= set(c.placed) | set(c.unplaced) or r not in c.placed:
+            return False
+        placed[r] = frozenset(c.placed)
+    return all(placed.get(o, mine) == mine for mine in placed.values() for o in mine)
 
 
 def _watch(nodes: list[Any], cfg: ScaleConfig, gate: threading.Event, t0: float

@@ -137,6 +137,11 @@ class FusionWorker:
         with self._cond:
             return not self._pending and not self._busy
 
+    def waiting(self) -> bool:
+        """True when the last build left pairs waiting for a teammate's search."""
+        with self._cond:
+            return self._waiting
+
     def wait_idle(self, timeout: float) -> bool:
         """Wait until :meth:`idle`; False on timeout."""
         deadline = time.monotonic() + timeout
