@@ -16,7 +16,7 @@ test a single pair must pass, applied to the evidence the pair did not see.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 
 from mrgs.complete.types import Component, Join, Leaf
 from mrgs.fusion.types import FusionConfig
@@ -43,19 +43,13 @@ def contradiction(leaves: Mapping[str, Leaf], a: Component, b: Component, t: Pos
     """
     cfg = config if config is not None else FusionConfig()
 
-    def size(r: str) -> int:
-        return leaves[r].known
-
-    pairs = sorted(((ra, rb) for ra in a.members for rb in b.members if (ra, rb) != used),
-                   key=lambda p: (-size(p[0]) - size(p[1]), p))[:MAX_PAIRS]
+    pairs = _largest(leaves, ((ra, rb) for ra in a.members for rb in b.members
+                              if (ra, rb) != used))
     matched = conflicts = 0.0
     for ra, rb in pairs:
-        la, lb = leaves[ra], leaves[rb]
-        rel = a.members[ra].inverse() @ t @ b.members[rb]
-        s = placement_stats(la.grid, lb.grid, rel)
-        cell = max(la.grid.resolution, lb.grid.resolution)
-        matched += s.matched * cell
-        conflicts += s.conflicts * cell
+        m, k = _walls(leaves, ra, rb, a.members[ra].inverse() @ t @ b.members[rb])
+        matched += m
+        conflicts += k
     if not pairs or conflicts < cfg.min_evidence:
         return ""
     consistency = matched / (matched + conflicts)
@@ -83,20 +77,27 @@ def corroborated(leaves: Mapping[str, Leaf], members: Mapping[str, Pose2], join:
     cfg = config if config is not None else FusionConfig()
     p, q = join.parts
 
-    def size(r: str) -> int:
-        return leaves[r].known
-
-    pairs = sorted(((rp, rq) for rp in p.members for rq in q.members),
-                   key=lambda x: (-size(x[0]) - size(x[1]), x))[:MAX_PAIRS]
     backing = 0
-    for rp, rq in pairs:
-        lp, lq = leaves[rp], leaves[rq]
-        s = placement_stats(lp.grid, lq.grid, members[rp].inverse() @ members[rq])
-        cell = max(lp.grid.resolution, lq.grid.resolution)
-        matched, conflicts = s.matched * cell, s.conflicts * cell
+    for rp, rq in _largest(leaves, ((rp, rq) for rp in p.members for rq in q.members)):
+        matched, conflicts = _walls(leaves, rp, rq, members[rp].inverse() @ members[rq])
         if matched - conflicts >= cfg.min_evidence and matched >= cfg.min_consistency * (
                 matched + conflicts):
             backing += 1
             if backing >= 2:
                 return True
     return False
+
+
+def _largest(leaves: Mapping[str, Leaf], pairs: Iterable[tuple[str, str]]
+             ) -> list[tuple[str, str]]:
+    """At most :data:`MAX_PAIRS` member pairs, largest maps first."""
+    return sorted(pairs, key=lambda p: (-leaves[p[0]].known - leaves[p[1]].known, p)
+                  )[:MAX_PAIRS]
+
+
+def _walls(leaves: Mapping[str, Leaf], ra: str, rb: str, rel: Pose2) -> tuple[float, float]:
+    """Metres of matched and of conflicting wall of rb's map placed on ra's by ``rel``."""
+    la, lb = leaves[ra], leaves[rb]
+    s = placement_stats(la.grid, lb.grid, rel)
+    cell = max(la.grid.resolution, lb.grid.resolution)
+    return s.matched * cell, s.conflicts * cell
