@@ -179,3 +179,97 @@ def test_a_join_no_second_pair_confirms_is_not_corroborated(
     a, b = _component(["r0"], truth, maps), _component(["r1"], truth, maps)
     members = {"r0": Pose2(), "r1": truth["r0"].inverse() @ truth["r1"]}
     assert not corroborated(_leaves(maps), members, Join(0.5, (a.part, b.part)))
+
+
+def _ambiguous_across(world: OccupancyGrid, n: int, twin: bool  # noqa: F811
+                      ) -> tuple[MergeTree, dict[str, Pose2], dict[str, OccupancyGrid]]:
+    """A team whose pairs across {r0, r1} and {r2, r3} are rejected as ambiguous
+    (margin 0.2), at the truth or (``twin``) 180° off about the second map's centre;
+    the pairs within each side are right (margin 1.0); mosaics never verify."""
+    maps, truth = make_team(world, n)
+    oracle = Oracle(truth)
+    left = {"r0", "r1"}
+
+    def aligner(x: OccupancyGrid, y: OccupancyGrid) -> MarginAlignment:
+        got = oracle(x, y)
+        fx, fy = x.frame_id.split("/")[0], y.frame_id.split("/")[0]
+        if (fx in left) == (fy in left):
+            return MarginAlignment(got.transform, True, 0.99, 0.5, "", 1.0)
+        t = got.transform @ _flip(y) if twin else got.transform
+        return MarginAlignment(t, False, 0.98, 0.5, "ambiguous: margin 0.200", 0.2)
+
+    tree = MergeTree(leaves_only(maps, aligner), always_ok)
+    tree.update_many(maps)
+    return tree, truth, maps
+
+
+def test_an_ambiguous_join_that_a_cycle_confirms_places_the_team(
+        world: OccupancyGrid) -> None:  # noqa: F811
+    """Every pair across the two sides is right but ambiguous on its own. Under the
+    join it proposes, the other cross pairs agree on the robots' own maps (a closed
+    cycle), so the finished root takes it: one component, every robot right."""
+    tree, truth, _ = _ambiguous_across(world, 4, twin=False)
+    result = tree.complete("r0")
+    assert result.unplaced == ()
+    assert "cycle-confirmed" in [d.source for d in tree.decisions]
+    for robot, t in result.transforms.items():
+        dt, dr = t.distance(truth["r0"].inverse() @ truth[robot])
+        assert dt < 1e-6 and dr < 1e-6, robot
+
+
+def test_an_ambiguous_twin_is_not_confirmed(world: OccupancyGrid) -> None:  # noqa: F811
+    """The same team, the ambiguous pairs all 180° off: the other pairs contradict
+    each such join, and the two sides stay apart."""
+    tree, _, _ = _ambiguous_across(world, 4, twin=True)
+    assert "cycle-confirmed" not in [d.source for d in tree.decisions]
+    assert sorted(sorted(c.members) for c in tree.components) == [["r0", "r1"], ["r2", "r3"]]
+
+
+def test_an_ambiguous_lone_pair_is_not_confirmed(world: OccupancyGrid) -> None:  # noqa: F811
+    """Two robots and one ambiguous pair: no second pair can close a cycle."""
+    maps, truth = make_team(world, 2)
+    oracle = Oracle(truth)
+
+    def aligner(x: OccupancyGrid, y: OccupancyGrid) -> MarginAlignment:
+        return MarginAlignment(oracle(x, y).transform, False, 0.98, 0.5, "ambiguous", 0.2)
+
+    tree = MergeTree(aligner, always_ok)
+    tree.update_many(maps)
+    assert len(tree.components) == 2
+
+
+
+def test_a_refused_placement_is_refused_again_when_more_members_would_dilute_it(
+        world: OccupancyGrid) -> None:  # noqa: F811
+    """r0-r2 aligns 180° off and r1 refuses that join. {r0, r1} then takes in r3, and
+    the mosaic of the three places r2 at the same twin: r3's map does not see it, so the
+    summed other pairs would pass it, but r0, r1 and r2 are placed exactly as in the
+    refused join, which is the same contradiction. r2 stays apart."""
+    maps, truth = make_team(world, 4)
+    oracle = Oracle(truth)
+    leaves = {id(g) for g in maps.values()}
+
+    mosaics_with_r2: list[int] = []
+
+    def aligner(x: OccupancyGrid, y: OccupancyGrid) -> FakeAlignment:
+        names = frozenset(g.frame_id.split("/")[0] for g in (x, y))
+        got = oracle(x, y)
+        twin = FakeAlignment(got.transform @ _flip(y), True, 0.97, 0.6, "")
+        if id(y) == id(maps["r2"]) and id(x) not in leaves:
+            mosaics_with_r2.append(id(x))  # {r0, r1} rejects it; {r0, r1, r3}: the twin
+            return twin if len(set(mosaics_with_r2)) > 1 else FakeAlignment(
+                Pose2(), False, 0.5, 0.1, "no overlap")
+        if names == {"r0", "r2"} and id(y) == id(maps["r2"]):
+            return twin
+        if id(x) in leaves and id(y) in leaves and names != {"r0", "r1"}:
+            return FakeAlignment(Pose2(), False, 0.5, 0.1, "no overlap")
+        if "r2" in names:
+            return FakeAlignment(Pose2(), False, 0.5, 0.1, "no overlap")
+        return got
+
+    tree = MergeTree(aligner, always_ok)
+    tree.update_many(maps)
+    sources = [(d.source, d.reason) for d in tree.decisions]
+    assert any(s == "join-check" and "contradicted" in r for s, r in sources), sources
+    assert any(s == "join-check" and r.startswith("repeats") for s, r in sources), sources
+    assert sorted(sorted(c.members) for c in tree.components) == [["r0", "r1", "r3"], ["r2"]]

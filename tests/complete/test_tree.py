@@ -481,3 +481,25 @@ def test_a_left_component_apart_is_tried_against_what_the_left_took_in(
     result = tree.complete("r0")
     assert result.unplaced == ()
     assert_transforms_match(tree, truth, "r0")
+
+
+def test_two_left_components_that_each_took_in_a_right_one_are_tried_together(
+        world: OccupancyGrid) -> None:
+    """Only r0-r2 and r1-r3 align on the robots' own maps, and of all mosaics only
+    {r0, r2} with {r1, r3}. Both took in a right component at the root, and they are
+    still tried against each other there: one component, every robot placed."""
+    maps, truth = make_team(world, 4)
+    oracle = Oracle(truth)
+    leaves = {id(g) for g in maps.values()}
+    pairs = {frozenset(p) for p in (("r0", "r2"), ("r1", "r3"))}
+
+    def aligner(a: OccupancyGrid, b: OccupancyGrid) -> FakeAlignment:
+        names = frozenset(g.frame_id.split("/")[0] for g in (a, b))
+        if (id(a) in leaves or id(b) in leaves) and names not in pairs:
+            return FakeAlignment(Pose2(), False, 0.5, 0.1, "no overlap")
+        return oracle(a, b)
+
+    tree = MergeTree(aligner, always_ok)
+    tree.update_many(maps)
+    assert tree.complete("r0").unplaced == ()
+    assert_transforms_match(tree, truth, "r0")

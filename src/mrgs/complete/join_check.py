@@ -16,14 +16,16 @@ test a single pair must pass, applied to the evidence the pair did not see.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 
 from mrgs.complete.types import Component, Join, Leaf
 from mrgs.fusion.types import FusionConfig
 from mrgs.fusion.verify import placement_stats
 from mrgs.geometry import Pose2
+from mrgs.grid import OccupancyGrid
 
-__all__ = ["contradiction", "corroborated"]
+__all__ = ["backing", "contradiction", "corroborated", "repeated"]
 
 #: Most cross pairs scored per join (largest maps first).
 MAX_PAIRS = 64
@@ -38,19 +40,23 @@ def contradiction(leaves: Mapping[str, Leaf], a: Component, b: Component, t: Pos
         a: The first component.
         b: The second component.
         t: b's frame into a's frame.
-        used: The member pair ``(ra, rb)`` whose alignment gave ``t``.
+        used: The member pair ``(ra, rb)`` whose alignment gave ``t``; ``("", "")`` when
+            the components' mosaics gave it: the pair with the most net wall evidence
+            under ``t`` then stands for it.
         config: The floors (defaults to :class:`FusionConfig()`).
     """
     cfg = config if config is not None else FusionConfig()
 
     pairs = _largest(leaves, ((ra, rb) for ra in a.members for rb in b.members
                               if (ra, rb) != used))
-    matched = conflicts = 0.0
-    for ra, rb in pairs:
-        m, k = _walls(leaves, ra, rb, a.members[ra].inverse() @ t @ b.members[rb])
-        matched += m
-        conflicts += k
-    if not pairs or conflicts < cfg.min_evidence:
+    walls = {(ra, rb): _walls(leaves, ra, rb, a.members[ra].inverse() @ t @ b.members[rb])
+             for ra, rb in pairs}
+    if not used[0] and walls:  # the mosaics' join stands on its best pair: check the rest
+        used = max(walls, key=lambda p: (walls[p][0] - walls[p][1], p))
+        del walls[used]
+    matched = sum(m for m, _ in walls.values())
+    conflicts = sum(k for _, k in walls.values())
+    if not walls or conflicts < cfg.min_evidence:
         return ""
     consistency = matched / (matched + conflicts)
     if consistency >= cfg.min_consistency:
@@ -74,18 +80,65 @@ def corroborated(leaves: Mapping[str, Leaf], members: Mapping[str, Pose2], join:
     0.91 was refused against three robots and would otherwise have dissolved joins that
     two right pairs each confirmed.
     """
-    cfg = config if config is not None else FusionConfig()
     p, q = join.parts
+    return backing(leaves, {r: members[r] for r in p.members},
+                   {r: members[r] for r in q.members}, config) >= 2
 
-    backing = 0
-    for rp, rq in _largest(leaves, ((rp, rq) for rp in p.members for rq in q.members)):
-        matched, conflicts = _walls(leaves, rp, rq, members[rp].inverse() @ members[rq])
+
+def backing(leaves: Mapping[str, Leaf], side_p: Mapping[str, Pose2],
+            side_q: Mapping[str, Pose2], config: FusionConfig | None = None,
+            enough: int = 2) -> int:
+    """How many member pairs across two sides, each placed in one frame, pass the
+    aligner's net-evidence and consistency floors on their own maps (counting stops at
+    ``enough``; largest maps first, at most :data:`MAX_PAIRS`)."""
+    cfg = config if config is not None else FusionConfig()
+    count = 0
+    for rp, rq in _largest(leaves, ((rp, rq) for rp in side_p for rq in side_q)):
+        matched, conflicts = _walls(leaves, rp, rq, side_p[rp].inverse() @ side_q[rq])
         if matched - conflicts >= cfg.min_evidence and matched >= cfg.min_consistency * (
                 matched + conflicts):
-            backing += 1
-            if backing >= 2:
-                return True
-    return False
+            count += 1
+            if count >= enough:
+                break
+    return count
+
+
+def repeated(leaves: Mapping[str, Leaf], refusals: Iterable[Mapping[str, Pose2]],
+             a: Component, b: Component, t: Pose2, config: FusionConfig | None = None
+             ) -> str:
+    """Why joining b into a by ``t`` repeats a placement the join check refused, or "".
+
+    ``refusals``: placements of robots (each in one frame) that :func:`contradiction`
+    refused. Its sum over the other pairs can be diluted: a larger component may hold
+    more members that agree with a wrong placement (ACES split 8 ways: the twin of
+    r6-r7, refused against r3, came back through a mosaic of six robots, two of whose
+    maps agree with the twin over the part they see). Robots placed the same way again
+    (no corner of a map moves more than ``distinct_distance``), some on each side of
+    the join, are the same contradiction.
+    """
+    tol = (config if config is not None else FusionConfig()).distinct_distance
+    placed = {**a.members, **{r: t @ p for r, p in b.members.items()}}
+    for refused in refusals:
+        if not (refused.keys() <= placed.keys() and refused.keys() & a.members.keys()
+                and refused.keys() & b.members.keys()):
+            continue
+        anchor = min(refused)
+        if all(_moved(leaves[r].grid, refused[anchor].inverse() @ refused[r],
+                      placed[anchor].inverse() @ placed[r]) <= tol for r in refused):
+            return ("repeats a placement the join check refused: "
+                    + ", ".join(sorted(refused)))
+    return ""
+
+
+def _moved(grid: OccupancyGrid, p: Pose2, q: Pose2) -> float:
+    """Largest distance (m) a corner of ``grid`` moves between placements p and q."""
+    w, h = grid.width * grid.resolution, grid.height * grid.resolution
+    out = 0.0
+    for x, y in ((0.0, 0.0), (w, 0.0), (0.0, h), (w, h)):
+        c = grid.origin @ Pose2(x, y)
+        u, v = p @ c, q @ c
+        out = max(out, math.hypot(u.x - v.x, u.y - v.y))
+    return out
 
 
 def _largest(leaves: Mapping[str, Leaf], pairs: Iterable[tuple[str, str]]

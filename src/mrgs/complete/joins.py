@@ -7,7 +7,7 @@ from collections.abc import Callable
 from mrgs.complete.types import Component
 from mrgs.geometry import Pose2
 
-__all__ = ["join_sides"]
+__all__ = ["join_sides", "order_key"]
 
 Fuse = Callable[[Component, Component], Pose2 | None]
 Combine = Callable[[Component, Component, Pose2], Component]
@@ -16,7 +16,8 @@ Combine = Callable[[Component, Component, Pose2], Component]
 Split = Callable[[Component, Component], tuple[int, list[Component]] | None]
 
 
-def _order(c: Component) -> tuple[int, str]:
+def order_key(c: Component) -> tuple[int, str]:
+    """Components largest first, then by frame."""
     return (-c.size, c.frame)
 
 
@@ -32,14 +33,14 @@ def join_sides(left: tuple[Component, ...], right: tuple[Component, ...], fuse: 
     the side the component was on (the pieces of a left one count as having taken in
     right ones: any of them may hold right members). ``split`` must not offer the same
     join twice, so that this ends."""
-    lefts = sorted(left, key=_order)
-    rights = sorted(right, key=_order)
+    lefts = sorted(left, key=order_key)
+    rights = sorted(right, key=order_key)
     grown = [False] * len(lefts)   # lefts that took in a right component (or pieces)
     again = True
     while again:   # once, unless a split left pieces to try across again
         again = _across(lefts, rights, grown, fuse, combine, split)
         again = _rejoin(lefts, grown, fuse, combine, split) or again
-    return tuple(sorted(lefts + rights, key=_order))
+    return tuple(sorted(lefts + rights, key=order_key))
 
 
 def _across(lefts: list[Component], rights: list[Component], grown: list[bool], fuse: Fuse,

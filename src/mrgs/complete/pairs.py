@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import cast
 
-from mrgs.complete.join_check import contradiction
+from mrgs.complete.join_check import backing, contradiction, repeated
 from mrgs.complete.priors import HeldTransforms
 from mrgs.complete.types import (
     Aligner,
@@ -20,10 +20,17 @@ from mrgs.complete.types import (
     Stats,
     Tracker,
 )
+from mrgs.fusion.types import FusionConfig
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 
 __all__ = ["PairFuser"]
+
+_MIN_MARGIN = FusionConfig().min_margin
+
+#: An ambiguous alignment: (member pair, or None for the components' mosaics; the join
+#: it would make, b into a; its runner-up margin).
+_Candidate = tuple[tuple[str, str] | None, Pose2, float]
 
 
 class PairFuser:
@@ -66,6 +73,16 @@ class PairFuser:
         #: The highest margin of a member pair the last :meth:`fuse` accepted but the join
         #: check refused (0.0: none): evidence against a weaker join inside a or b.
         self.refused = 0.0
+        #: Ambiguous alignments of the current :meth:`fuse`: (member pair or None for the
+        #: components' mosaics, the join it would make, its margin).
+        self._ambiguous: list[_Candidate] = []
+        #: (grids of a, grids of b) -> the ambiguous alignments of their failed fusion.
+        self._candidates: dict[tuple[Sig, Sig], list[_Candidate]] = {}
+        #: Every placement of robots (in one frame) that the join check refused in this
+        #: build: a later join that places them so again is refused too.
+        self._refusals: list[dict[str, Pose2]] = []
+        #: (grids of a, grids of b) -> what :meth:`confirm` found: (join, margin) or None.
+        self._confirmed: dict[tuple[Sig, Sig], tuple[Pose2, float] | None] = {}
 
     def reset(self, current: set[tuple[str, int]]) -> None:
         """A new build: forget global alignments of map versions no longer held."""
@@ -76,6 +93,11 @@ class PairFuser:
                         if all((r, ver) in current for side in k[:2] for r, ver, _ in side)}
         self._checks = {k: v for k, v in self._checks.items()
                         if all((r, ver) in current for side in k[:2] for r, ver, _ in side)}
+        self._candidates = {k: v for k, v in self._candidates.items()
+                            if all((r, ver) in current for side in k for r, ver, _ in side)}
+        self._confirmed = {k: v for k, v in self._confirmed.items()
+                           if all((r, ver) in current for side in k for r, ver, _ in side)}
+        self._refusals = []
 
     def forget(self) -> None:
         """Forget every global alignment memoised (the aligner is asked again)."""
@@ -95,6 +117,7 @@ class PairFuser:
         sizes = (self._size(a), self._size(b))
         self._waited = False
         self.last_margin, self.refused = 1.0, 0.0
+        self._ambiguous = []
         failed = self._failed.get((ids_a, ids_b))
         if failed is not None and self.track_growth > 1.0 and all(
                 now <= self.track_growth * then
@@ -104,6 +127,7 @@ class PairFuser:
         t = self._fuse_fresh(a, b, ids_a, ids_b)
         if t is None and not self._waited:  # a pair that waits for a teammate has not failed
             self._failed[(ids_a, ids_b)] = sizes
+            self._candidates[(self._sig(a), self._sig(b))] = list(self._ambiguous)
         else:
             self._failed.pop((ids_a, ids_b), None)
         return t
@@ -163,7 +187,8 @@ class PairFuser:
                 return t
         res = self._aligned(sig_a, sig_b, a.grid, b.grid,
                             self._held.prior(a, b, self.track_growth, False, any_version=True))
-        if res.accepted:
+        why = self._repeats(a, b, res.transform) if res.accepted else ""
+        if res.accepted and not why:
             t = res.transform
             self.last_margin = float(getattr(res, "margin", 1.0))
             self._held.remember(a, b, t)
@@ -172,9 +197,10 @@ class PairFuser:
             return t
         if self._waited:
             return None
-        self.stats.record(FusionDecision(
-            ids_a, ids_b, False, res.acceptance, res.overlap, res.reason, "align"))
+        self.stats.record(FusionDecision(ids_a, ids_b, False, res.acceptance, res.overlap,
+                                         why or res.reason, "join-check" if why else "align"))
         if a.size > 1 or b.size > 1:
+            self._note_ambiguous(res, None, res.transform)
             t = self._fuse_members(a, b)
             if t is not None or self._waited:
                 return t
@@ -204,11 +230,15 @@ class PairFuser:
             self.stats.record(FusionDecision(
                 (ra,), (rb,), res.accepted, res.acceptance, res.overlap,
                 res.reason, "align-members"))
-            if res.accepted:
+            if not res.accepted:
+                self._note_ambiguous(res, (ra, rb),
+                                     a.members[ra] @ res.transform @ b.members[rb].inverse())
+            else:
                 t = a.members[ra] @ res.transform @ b.members[rb].inverse()
-                why = self._contradiction(a, b, t, (ra, rb))
+                why = self._contradiction(a, b, t, (ra, rb)) or self._repeats(a, b, t)
                 margin = float(getattr(res, "margin", 1.0))
                 if why:
+                    self._refusals.append(self._placed(a, b, t))
                     if not getattr(res, "volatile", False):  # a search's margin, not a track's
                         self.refused = max(self.refused, margin)
                     self.stats.record(FusionDecision(
@@ -218,6 +248,68 @@ class PairFuser:
                 self._held.remember(a, b, t)
                 return t
         return None
+
+    def _note_ambiguous(self, res: AlignmentLike, used: tuple[str, str] | None, t: Pose2
+                        ) -> None:
+        """Keep a rejected alignment whose margin alone may have failed it."""
+        margin = float(getattr(res, "margin", 1.0))
+        if not res.accepted and margin < _MIN_MARGIN and t.is_finite():
+            self._ambiguous.append((used, t, margin))
+
+    def tried(self, a: Component, b: Component) -> bool:
+        """Whether a fusion of these very grids failed since they were last held."""
+        return (self._sig(a), self._sig(b)) in self._candidates
+
+    def ever_failed(self, a: Component, b: Component) -> bool:
+        """Whether a fusion of these two sets of robots (any map versions) failed."""
+        return (tuple(sorted(a.members)), tuple(sorted(b.members))) in self._failed
+
+    def confirm(self, a: Component, b: Component) -> Pose2 | None:
+        """An ambiguous alignment of the failed fusion of a and b that a closed cycle
+        confirms (b into a), if any.
+
+        The runner-up margin is how a lone pair tells its placement from the building's
+        other candidates; when the sides hold several robots, the other members are
+        independent evidence instead. An ambiguous placement is taken when two or more
+        member pairs across it (the pair itself and at least one other) pass the
+        aligner's net-evidence and consistency floors on their own maps, and the other
+        members do not contradict it (:func:`mrgs.complete.join_check.backing`,
+        :func:`~mrgs.complete.join_check.contradiction`). The mosaics' own alignment
+        is tried first, then member pairs, largest maps first.
+        """
+        key = (self._sig(a), self._sig(b))
+        if key in self._confirmed:
+            got = self._confirmed[key]
+            if got is not None:
+                self.last_margin = got[1]
+            return None if got is None else got[0]
+        self._confirmed[key] = None
+        ids_a, ids_b = tuple(sorted(a.members)), tuple(sorted(b.members))
+        for used, t, margin in self._candidates.get(key, []):
+            placed_b = {r: t @ p for r, p in b.members.items()}
+            if backing(self.leaves, a.members, placed_b) < 2:
+                continue
+            if used is not None and backing(self.leaves, {used[0]: a.members[used[0]]},
+                                            {used[1]: placed_b[used[1]]}, enough=1) < 1:
+                continue  # the pair's own maps must back it
+            if self._contradiction(a, b, t, used if used is not None else ("", "")
+                                   ) or self._repeats(a, b, t):
+                continue
+            self.last_margin = margin
+            self._confirmed[key] = (t, margin)
+            self._held.remember(a, b, t)
+            self.stats.record(FusionDecision(ids_a, ids_b, True, 0.0, 0.0, "",
+                                              "cycle-confirmed"))
+            return t
+        return None
+
+    def _placed(self, a: Component, b: Component, t: Pose2) -> dict[str, Pose2]:
+        """Every member of a and b in a's frame, b joined by ``t``."""
+        return {**a.members, **{r: t @ p for r, p in b.members.items()}}
+
+    def _repeats(self, a: Component, b: Component, t: Pose2) -> str:
+        """:func:`mrgs.complete.join_check.repeated` over this build's refusals."""
+        return repeated(self.leaves, self._refusals, a, b, t) if self._refusals else ""
 
     def _contradiction(self, a: Component, b: Component, t: Pose2, used: tuple[str, str]
                        ) -> str:
@@ -292,3 +384,4 @@ class PairFuser:
                 self._held.remember(a, b, t)
                 return t
         return None
+

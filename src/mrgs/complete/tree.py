@@ -45,7 +45,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from mrgs.complete.join_check import corroborated
-from mrgs.complete.joins import join_sides
+from mrgs.complete.joins import join_sides, order_key
 from mrgs.complete.mosaic import render_mosaic
 from mrgs.complete.pairs import PairFuser
 from mrgs.complete.types import (
@@ -304,7 +304,7 @@ class MergeTree:
         self._pairs.reset(current)
         ids = sorted(self._leaves)
         live: dict[NodeKey, tuple[Component, ...]] = {}
-        self._root = self._node(ids, live) if ids else ()
+        self._root = self._settle(self._node(ids, live)) if ids else ()
         self._cache = {k: v for k, v in (self._cache | live).items() if current.issuperset(k)}
         for k in [k for k in self._renders if not current.issuperset(m[:2] for m in k[1])]:
             self._render_cells -= self._renders.pop(k).data.size
@@ -327,6 +327,61 @@ class MergeTree:
             result = self._join(self._node(ids[:mid], live), self._node(ids[mid:], live))
         live[key] = result
         return result
+
+    def _settle(self, root: tuple[Component, ...]) -> tuple[Component, ...]:
+        """The root's components, joined further where :meth:`_confirmed` finds a join.
+
+        Two gaps of the node joins are closed here. Two left components that each took
+        in a right one were never fused with each other (:func:`join_sides` tries the
+        left ones apart against those that grew), although together they hold more
+        evidence than any pair tried. And an alignment rejected only as ambiguous (its
+        runner-up margin) may be confirmed by a closed cycle through the other members.
+
+        This runs on the finished root only: its components have come through every
+        join check and split, so a cycle that confirms an ambiguous pair is made of
+        joins that held. Inside the tree, a component may still hold a wrong twin join
+        (the ACES loop) that a later refusal splits; there, a third map symmetric over
+        the part it sees confirmed the twin of an ambiguous pair and locked the wrong
+        join in (ACES n = 8: r5 against the twin {r6, r7}).
+        """
+        comps = sorted(root, key=order_key)
+        made: set[int] = set()  # components joined here: never fused against the rest
+        while len(comps) > 1:
+            got = next(((i, j, c) for i in range(len(comps)) for j in range(i + 1, len(comps))
+                        if (c := self._confirmed(comps[i], comps[j], made)) is not None),
+                       None)
+            if got is None:
+                break
+            i, j, c = got
+            comps[i] = c
+            del comps[j]
+            made.add(id(c))
+        return tuple(sorted(comps, key=order_key))
+
+    def _confirmed(self, a: Component, b: Component, made: set[int]) -> Component | None:
+        """a and b joined at the root, else None.
+
+        A pair never fused (two components that each took in the other side's, or one
+        joined here) is fused first; when tracking, a pair of the same robots that failed
+        before is not (the tree's own retries decide that), so a steady update costs no
+        more fusions than without this pass. Then an ambiguous alignment of their failed
+        fusion that a closed cycle confirms (:meth:`PairFuser.confirm`).
+        """
+        pairs = ((a, b), (b, a))
+        checks = [self._pairs.tried]
+        if self._pairs.track_growth > 1.0:
+            checks.append(self._pairs.ever_failed)
+        if id(a) in made or id(b) in made or not any(f(x, y) for f in checks
+                                                      for x, y in pairs):
+            t = self._fuse(a, b)
+            if t is not None:
+                return self._combine(a, b, t)
+        for x, y in pairs:
+            if self._pairs.tried(x, y):
+                t = self._pairs.confirm(x, y)
+                if t is not None:
+                    return self._combine(x, y, t)
+        return None
 
     def _join(self, left: tuple[Component, ...], right: tuple[Component, ...]
               ) -> tuple[Component, ...]:
