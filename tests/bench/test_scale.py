@@ -132,3 +132,29 @@ def test_three_robots_converge_and_counters_agree(
     assert r["bytes_per_update"] > 0 and r["bytes_received_per_update"] > 0
     assert r["startup_s"] <= r["replay_end_s"] <= r["wall_s"]
     assert (tmp_path / "scale.png").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_a_team_cut_off_by_its_timeout_leaves_no_fusion_running(
+        data_file: Callable[[str], Path], tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A robot leaves a fusion in progress to finish on its own (a daemon thread); the
+    bench must wait for it, or the interpreter exits under native code and aborts
+    (seen: rc 134 after a 64-robot run timed out). Every search here outlasts the run."""
+    import time
+
+    import mrgs.fusion
+
+    real = mrgs.fusion.align
+
+    def slow(*args: object, **kwargs: object) -> object:
+        time.sleep(3.0)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(mrgs.fusion, "align", slow)
+    log = data_file("intel/intel-corrected.log")
+    rc = main(["bench", "scale", "--robots", "3", "--log", str(log), "--timeout", "4",
+               "--out", str(tmp_path / "robots"), "--json", str(tmp_path / "s.json")])
+    assert rc in (0, 1)
+    alive = [t.name for t in threading.enumerate() if t.name == "mrgs-fusion" and t.is_alive()]
+    assert alive == []

@@ -366,6 +366,9 @@ def run_team(scans: Any, n: int, cfg: ScaleConfig) -> dict[str, Any]:
             nd.stop(grace=1.0)
         for t in threads:
             t.join(30)
+        for nd in nodes:   # a robot leaves its fusion thread to finish (a daemon); the
+            if nd.worker is not None:   # interpreter must not exit under it (an abort)
+                nd.worker.stop(timeout=120.0)
         if temp is not None:
             shutil.rmtree(temp, ignore_errors=True)
     fusers = [nd.cfg.robot_id for nd in nodes if nd.worker is not None]
