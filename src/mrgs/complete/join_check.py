@@ -25,7 +25,7 @@ from mrgs.fusion.verify import placement_stats
 from mrgs.geometry import Pose2
 from mrgs.grid import OccupancyGrid
 
-__all__ = ["backing", "contradiction", "corroborated", "repeated"]
+__all__ = ["backing", "contradiction", "corroborated", "joined", "repeated"]
 
 #: Most cross pairs scored per join (largest maps first).
 MAX_PAIRS = 64
@@ -103,6 +103,11 @@ def backing(leaves: Mapping[str, Leaf], side_p: Mapping[str, Pose2],
     return count
 
 
+def joined(a: Component, b: Component, t: Pose2) -> dict[str, Pose2]:
+    """Every member of a and b placed in a's frame, b joined into it by ``t``."""
+    return {**a.members, **{r: t @ p for r, p in b.members.items()}}
+
+
 def repeated(leaves: Mapping[str, Leaf], refusals: Iterable[Mapping[str, Pose2]],
              a: Component, b: Component, t: Pose2, config: FusionConfig | None = None
              ) -> str:
@@ -117,7 +122,7 @@ def repeated(leaves: Mapping[str, Leaf], refusals: Iterable[Mapping[str, Pose2]]
     the join, are the same contradiction.
     """
     tol = (config if config is not None else FusionConfig()).distinct_distance
-    placed = {**a.members, **{r: t @ p for r, p in b.members.items()}}
+    placed = joined(a, b, t)
     for refused in refusals:
         if not (refused.keys() <= placed.keys() and refused.keys() & a.members.keys()
                 and refused.keys() & b.members.keys()):

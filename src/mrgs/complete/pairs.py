@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import cast
 
-from mrgs.complete.join_check import backing, contradiction, repeated
+from mrgs.complete.join_check import backing, contradiction, joined, repeated
 from mrgs.complete.priors import HeldTransforms
 from mrgs.complete.types import (
     Aligner,
@@ -238,7 +238,7 @@ class PairFuser:
                 why = self._contradiction(a, b, t, (ra, rb)) or self._repeats(a, b, t)
                 margin = float(getattr(res, "margin", 1.0))
                 if why:
-                    self._refusals.append(self._placed(a, b, t))
+                    self._refusals.append(joined(a, b, t))
                     if not getattr(res, "volatile", False):  # a search's margin, not a track's
                         self.refused = max(self.refused, margin)
                     self.stats.record(FusionDecision(
@@ -302,10 +302,6 @@ class PairFuser:
                                               "cycle-confirmed"))
             return t
         return None
-
-    def _placed(self, a: Component, b: Component, t: Pose2) -> dict[str, Pose2]:
-        """Every member of a and b in a's frame, b joined by ``t``."""
-        return {**a.members, **{r: t @ p for r, p in b.members.items()}}
 
     def _repeats(self, a: Component, b: Component, t: Pose2) -> str:
         """:func:`mrgs.complete.join_check.repeated` over this build's refusals."""
