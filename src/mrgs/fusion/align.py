@@ -13,11 +13,16 @@ Pipeline (``align``):
    (consistency, net evidence), the ω floor and the evidence margin over the best
    *distinct* runner-up (the pair's own wrong hypotheses) must pass the thresholds of
    :class:`FusionConfig`; otherwise the alignment is rejected with the reason.
+5. An alignment that passes is checked once more against the runner-ups that the
+   search with the maps swapped proposes (:func:`_other_side`): the methods are not
+   symmetric, and a wrong placement that one side's search ranks first can stand
+   alone there while the other side finds a rival of almost as much evidence.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,23 +122,91 @@ def _select(pair: Pair, hyps: list[Hypothesis], n: int) -> list[Hypothesis]:
     return [h for h, _ in chosen]
 
 
-def evaluate(pair: Pair, methods: tuple[str, ...]) -> tuple[list[_Scored], int]:
-    """Refined and scored hypotheses of ``methods`` (best quality first), and the count."""
-    cfg = pair.config
-    pts = sample_points(pair.b, cfg.icp_points, cfg.seed)
-    a_normals = normals(pair.a)
+def evaluate(pair: Pair, methods: tuple[str, ...], pts: FloatArray, a_normals: FloatArray
+             ) -> tuple[list[_Scored], int]:
+    """Refined and scored hypotheses of ``methods`` (best quality first, the best
+    polished), and the count; ``pts``: B's sampled points, ``a_normals``: A's normals."""
+    scored, total = _refined(pair, methods, pts, a_normals)
+    return _polished(pair, scored, pts, a_normals), total
+
+
+def _refined(pair: Pair, methods: tuple[str, ...], pts: FloatArray, a_normals: FloatArray
+             ) -> tuple[list[_Scored], int]:
+    """The methods' distinct hypotheses refined and scored (best first), and the count."""
     scored: list[_Scored] = []
     total = 0
-    for name in methods:
-        hyps = METHODS[name](pair)
+    for name, hyps in _proposals(pair, methods):
         total += len(hyps)
-        n = cfg.refine_top if name == "hough" else cfg.feature_max_hypotheses
-        scored.extend(_refine(pair, _select(pair, hyps, n), pts, a_normals))
-    if scored:
-        scored.sort(key=lambda s: _rank(pair, s))
-        scored[0] = _polish(pair, scored[0], pts, a_normals)
-        scored.sort(key=lambda s: _rank(pair, s))
+        scored.extend(_refine(pair, _select(pair, hyps, _kept(pair.config, name)), pts,
+                              a_normals))
+    scored.sort(key=lambda s: _rank(pair, s))
     return scored, total
+
+
+def _polished(pair: Pair, scored: list[_Scored], pts: FloatArray, a_normals: FloatArray
+              ) -> list[_Scored]:
+    if scored:
+        scored = [_polish(pair, scored[0], pts, a_normals), *scored[1:]]
+        scored.sort(key=lambda s: _rank(pair, s))
+    return scored
+
+
+#: Runs the other methods' proposals beside the first one's (OpenCV and numpy release the
+#: GIL in their kernels, so on two or more cores the wall time is the longest method's).
+_POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="mrgs-propose")
+
+
+Proposals = list[tuple[str, list[Hypothesis]]]
+
+
+def _proposals(pair: Pair, methods: tuple[str, ...]) -> Proposals:
+    """Each method's hypotheses, in ``methods`` order (the same as run one by one)."""
+    later: list[tuple[str, Future[list[Hypothesis]]]] = [
+        (name, _POOL.submit(METHODS[name], pair)) for name in methods[1:]]
+    first = [(methods[0], METHODS[methods[0]](pair))] if methods else []
+    return first + [(name, f.result()) for name, f in later]
+
+
+def _in_turn(pair: Pair, methods: tuple[str, ...]) -> Proposals:
+    """:func:`_proposals` one method after the other (for a task of the pool itself)."""
+    return [(name, METHODS[name](pair)) for name in methods]
+
+
+def _kept(cfg: FusionConfig, method: str) -> int:
+    """How many distinct hypotheses of ``method`` are refined."""
+    return cfg.refine_top if method == "hough" else cfg.feature_max_hypotheses
+
+
+def _other_side(pair: Pair, scored: list[_Scored], proposals: Proposals,
+                pts: FloatArray, a_normals: FloatArray) -> list[_Scored]:
+    """Local optima that the search from A's side finds, scored as this pair's.
+
+    The methods are not symmetric: the Hough translation search correlates B rotated onto
+    A, pooled to coarse cells, and keeps the best few peaks; the feature matches pass the
+    ratio test from B's keypoints to A's. Swapping the maps proposes other placements.
+    Each distinct hypothesis of the swapped pair
+    that none of ``scored`` already starts from (within half ``distinct_distance``) is
+    inverted and refined here, B onto A, so that its evidence is comparable with the
+    best's. ``proposals``: the methods' hypotheses for the swapped pair
+    (:func:`_swapped`). The views (and their per-map spectra and keypoints) are shared.
+    """
+    cfg = pair.config
+    swapped = _swapped(pair)
+    half = 0.5 * cfg.distinct_distance
+    done = [s.local for s in scored]
+    out: list[_Scored] = []
+    for name, hyps in proposals:
+        for h in _select(swapped, hyps, _kept(cfg, name)):
+            m = pair.to_local(h.transform.inverse())
+            if all(pair.displacement(m, d) > half for d in done):
+                done.append(m)
+                out.append(_refine_one(pair, pts, a_normals, m, f"{h.source}-swapped"))
+    return out
+
+
+def _swapped(pair: Pair) -> Pair:
+    """The same problem with the maps' roles swapped (A placed onto B)."""
+    return Pair(pair.b, pair.a, pair.config)
 
 
 def _rank(pair: Pair, s: _Scored) -> tuple[bool, float]:
@@ -159,6 +232,8 @@ def _margin(pair: Pair, scored: list[_Scored]) -> float:
     distinct local optimum of the global search is a sample of what a wrong
     placement of these two maps can score, with their noise, wall thickness and
     repetitiveness. 0 when ``E_1 <= 0``; 1 when no distinct hypothesis has any.
+    ``scored[0]`` is the best; the rest may include the other side's optima
+    (:func:`_other_side`).
     """
     best = scored[0]
     e1 = best.stats.evidence
@@ -167,6 +242,13 @@ def _margin(pair: Pair, scored: list[_Scored]) -> float:
     others = [s.stats.evidence for s in scored[1:]
               if pair.displacement(best.local, s.local) > pair.config.distinct_distance]
     return float(1.0 - max(0.0, *others) / e1) if others else 1.0
+
+
+def _reason(pair: Pair, scored: list[_Scored]) -> str:
+    """Why the best of ``scored`` is rejected (``""``: accepted), margin over the rest."""
+    best = scored[0]
+    return decide(best.stats, _margin(pair, scored), best.constraint, pair.resolution,
+                  pair.config)
 
 
 def _check(grid: object, name: str) -> OccupancyGrid:
@@ -214,12 +296,24 @@ def align(a: OccupancyGrid, b: OccupancyGrid, method: str = "auto",
             return _rejected(method, f"map {name} has fewer than {_MIN_OCCUPIED} "
                              "occupied cells")
     pair = Pair(va, vb, cfg)
-    scored, total = evaluate(pair, methods)
+    pts = sample_points(pair.b, cfg.icp_points, cfg.seed)
+    a_normals = normals(pair.a)
+    scored, total = _refined(pair, methods, pts, a_normals)
     if not scored:
         return _rejected(method, "no hypothesis was found", total)
+    # The swapped pair's proposals are needed only if the best passes; when it already
+    # passes before polishing, they are computed beside the polish.
+    early = (_POOL.submit(_in_turn, _swapped(pair), methods)
+             if not _reason(pair, scored) else None)
+    scored = _polished(pair, scored, pts, a_normals)
     best = scored[0]
+    reason = _reason(pair, scored)
+    if not reason:   # only an acceptance can change: the runner-ups of both sides
+        proposals = (early.result() if early is not None
+                     else _proposals(_swapped(pair), methods))
+        scored = [*scored, *_other_side(pair, scored, proposals, pts, a_normals)]
+        reason = _reason(pair, scored)
     margin = _margin(pair, scored)
-    reason = decide(best.stats, margin, best.constraint, pair.resolution, cfg)
     used = best.source if method != "auto" else f"auto:{best.source}"
     return Alignment(
         transform=best.world, accepted=not reason, acceptance=best.stats.acceptance,

@@ -39,6 +39,11 @@ def wall_image(view: MapView) -> np.ndarray:
 
 
 def _features(view: MapView) -> tuple[FloatArray, np.ndarray | None]:
+    """AKAZE keypoints (pixel coordinates) and descriptors of one view (computed once)."""
+    return view.memo("akaze", lambda: _detect(view))
+
+
+def _detect(view: MapView) -> tuple[FloatArray, np.ndarray | None]:
     akaze = cv2.AKAZE.create(threshold=0.0005)
     kps, desc = akaze.detectAndCompute(wall_image(view), None)
     if desc is None or len(kps) < 2:

@@ -23,8 +23,9 @@ def hough_hypotheses(pair: Pair) -> list[Hypothesis]:
     top few hold the best of both.
     """
     cfg = pair.config
-    spec_a = hough_spectrum(pair.a.pixels, cfg.hough_angles, cfg.seed)
-    spec_b = hough_spectrum(pair.b.pixels, cfg.hough_angles, cfg.seed)
+    key = ("hough", cfg.hough_angles, cfg.seed)
+    spec_a = pair.a.memo(key, lambda: hough_spectrum(pair.a.pixels, cfg.hough_angles, cfg.seed))
+    spec_b = pair.b.memo(key, lambda: hough_spectrum(pair.b.pixels, cfg.hough_angles, cfg.seed))
     rotations = rotation_candidates(spec_a, spec_b, cfg.rotation_peaks)
     search = TranslationSearch(pair.a, pair.b, pair.factor, cfg.conflict_weight)
     radius = max(1, round(cfg.distinct_distance / (pair.factor * pair.resolution)))

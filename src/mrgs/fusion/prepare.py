@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -16,6 +18,7 @@ from mrgs.grid import OccupancyGrid
 __all__ = ["MapView", "pool"]
 
 BoolArray = npt.NDArray[np.bool_]
+T = TypeVar("T")
 
 
 def pool(mask: BoolArray, factor: int, mode: str) -> BoolArray:
@@ -44,6 +47,7 @@ class MapView:
 
     grid: OccupancyGrid
     _coarse: dict[int, tuple[BoolArray, BoolArray]] = field(default_factory=dict, repr=False)
+    _memo: dict[Any, Any] = field(default_factory=dict, repr=False)
 
     @classmethod
     def of(cls, grid: OccupancyGrid) -> MapView:
@@ -117,6 +121,14 @@ class MapView:
         dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
         dist[~ok | (dist > gate)] = np.inf
         return dist, idx
+
+    def memo(self, key: Any, make: Callable[[], T]) -> T:
+        """``make()``, computed once per view and ``key`` (a method's per-map features:
+        both search directions of a pair use the same views)."""
+        if key not in self._memo:
+            self._memo[key] = make()
+        out: T = self._memo[key]
+        return out
 
     def coarse(self, factor: int) -> tuple[BoolArray, BoolArray]:
         """``(occupied, free)`` pooled by ``factor``: any cell occupied; all cells free."""
