@@ -46,7 +46,6 @@ class MapView:
     """
 
     grid: OccupancyGrid
-    _coarse: dict[int, tuple[BoolArray, BoolArray]] = field(default_factory=dict, repr=False)
     _memo: dict[Any, Any] = field(default_factory=dict, repr=False)
 
     @classmethod
@@ -123,8 +122,8 @@ class MapView:
         return dist, idx
 
     def memo(self, key: Any, make: Callable[[], T]) -> T:
-        """``make()``, computed once per view and ``key`` (a method's per-map features:
-        both search directions of a pair use the same views)."""
+        """``make()``, computed once per view and ``key`` (pooled masks, a method's per-map
+        features: both search directions of a pair use the same views)."""
         if key not in self._memo:
             self._memo[key] = make()
         out: T = self._memo[key]
@@ -132,8 +131,8 @@ class MapView:
 
     def coarse(self, factor: int) -> tuple[BoolArray, BoolArray]:
         """``(occupied, free)`` pooled by ``factor``: any cell occupied; all cells free."""
-        if factor not in self._coarse:
+        def make() -> tuple[BoolArray, BoolArray]:
             occ = pool(self.occupied, factor, "any")
-            free = pool(self.free, factor, "all") & ~occ
-            self._coarse[factor] = (occ, free)
-        return self._coarse[factor]
+            return occ, pool(self.free, factor, "all") & ~occ
+
+        return self.memo(("coarse", factor), make)
