@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrgs.bench.fusion import Record, summarize
+from mrgs.bench.fusion import Record, per_draw, run_draws, summarize
 from mrgs.bench.mexplore import mexplore_align
 from mrgs.bench.pairs import crop_pair, rotated_copy, runs_pair
 from mrgs.cli.main import main
+from mrgs.errors import ConfigError
 from mrgs.fusion import score
 from mrgs.geometry import Pose2
 from mrgs.grid import CellBounds, OccupancyGrid
@@ -110,3 +111,37 @@ def test_summary_reports_the_never_tuned_source_first() -> None:
     assert rows[0]["source"] == "holdout"
     assert rows[-1]["source"] == "all"
     assert all(r["mid_pct"] == 100.0 for r in rows)
+
+
+def test_per_draw_rates_pool_and_worst_draw() -> None:
+    def rec(draw: int, ok: bool, source: str = "holdout", overlap: float = 0.8) -> Record:
+        return Record(source, "p", overlap, "auto", True, 0.01 if ok else 9.0, 0.0, 0.1, "",
+                      draw)
+
+    records = [rec(0, True), rec(0, True), rec(1, True), rec(1, False),
+               rec(1, True, overlap=0.1), rec(0, True, "seed-maps")]
+    rows = {(r["source"], r["method"]): r for r in per_draw(records)}
+    hold = rows[("holdout", "auto")]
+    assert hold["draws"]["0"]["strict_pct"] == 100.0
+    assert hold["draws"]["1"]["strict_pct"] == 50.0 and hold["draws"]["1"]["pairs"] == 2
+    assert hold["pooled_pairs"] == 4 and hold["pooled_strict_pct"] == 75.0
+    assert hold["lowest_pct"] == 50.0 and hold["highest_pct"] == 100.0
+    assert hold["draws"]["1"]["false_accept_pct"] == 100.0 / 3
+    assert ("seed-maps", "auto") not in rows      # the same pairs in every draw
+    assert rows[("all", "auto")]["pooled_pairs"] == 4
+    assert per_draw([rec(0, True)]) == []         # one draw: nothing to compare
+
+
+def test_bench_cli_several_draws(shared_data: Path, tmp_path: Path,
+                                 capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "fusion.json"
+    code = main(["bench", "fusion", "--pairs", "2", "--methods", "hough", "--sources",
+                 "crops", "--split", "check", "--seeds", "3,4", "--json", str(out)])
+    assert code == 0
+    doc = json.loads(out.read_text())
+    assert doc["seeds"] == [3, 4]
+    assert sorted({r["draw"] for r in doc["records"]}) == [3, 4]
+    assert len(doc["records"]) == 4
+    assert "per draw" in capsys.readouterr().out
+    with pytest.raises(ConfigError, match="each draw once"):
+        run_draws(2, [1, 1], ["hough"], ["crops"], "check")

@@ -17,6 +17,12 @@ the seed-maps target) and loose (< 3°, < 0.5 m) tolerances, the false-accept
 rate (accepted but wrong at the loose tolerance) and the median / p95 CPU time
 per pair. The translation error is that of the transform; each map's world
 frame lies on the map (a robot's start frame), so it is the error near the maps.
+
+``--seeds 0,1,2,3`` runs several independent draws of every generated source in one
+run: the summary pools them, and a second table gives each draw's rate at overlap
+>= 0.4 beside the pooled one. One draw of 10 to 25 pairs per band moves by several
+points from seed to seed (the ``perturbed`` source from 65 % to 93 % at >= 0.4), so a
+target is judged on the pool and on its worst draw, not on the default seed alone.
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -44,7 +50,7 @@ from mrgs.errors import ConfigError
 from mrgs.fusion import Alignment, align, score
 from mrgs.grid import OccupancyGrid
 
-__all__ = ["Record", "register", "run_bench", "summarize"]
+__all__ = ["Record", "per_draw", "register", "run_bench", "run_draws", "summarize"]
 
 STRICT = (math.radians(1.0), 0.10)
 MID = (math.radians(1.5), 0.15)
@@ -79,6 +85,7 @@ class Record:
     err_r: float
     seconds: float
     reason: str
+    draw: int = 0
 
     def correct(self, tol: tuple[float, float]) -> bool:
         """Within ``(rotation rad, translation m)`` of the truth."""
@@ -125,10 +132,77 @@ def run_bench(pairs: int, seed: int, methods: list[str], sources: list[str], spl
                 err_t, err_r = ((math.inf, math.inf) if pair.truth is None
                                 else al.transform.distance(pair.truth))
                 records.append(Record(source, pair.name, overlap, m, al.accepted, err_t,
-                                      err_r, dt, al.reason))
+                                      err_r, dt, al.reason, seed))
             if progress is not None:
                 progress(f"{source} {k + 1} {pair.name} overlap={overlap:.2f}")
     return records
+
+
+def run_draws(pairs: int, seeds: Sequence[int], methods: list[str], sources: list[str],
+              split: str, progress: Callable[[str], None] | None = None,
+              render: Path | None = None) -> list[Record]:
+    """:func:`run_bench` for each seed (one draw each), records concatenated.
+
+    ``seed-maps`` does not depend on the seed (every pair, every time): it runs with the
+    first draw only, so that pooling counts each of its pairs once.
+    """
+    if not seeds:
+        raise ConfigError("--seeds: give at least one seed")
+    if len(set(seeds)) != len(seeds):
+        raise ConfigError(f"--seeds: each draw once, got {list(seeds)}")
+    records: list[Record] = []
+    for i, seed in enumerate(seeds):
+        these = [s for s in sources if i == 0 or s not in _ONE_DRAW]
+        if these:
+            records += run_bench(pairs, seed, methods, these, split, progress,
+                                 render if i == 0 else None)
+    return records
+
+
+#: Sources that do not depend on the seed (run with the first draw only).
+_ONE_DRAW = ("seed-maps",)
+
+
+def per_draw(records: list[Record]) -> list[dict[str, Any]]:
+    """Per (source, method): each draw's strict rate at overlap >= 0.4, and the pool.
+
+    Rows also give each draw's pair count and false-accept rate over all its pairs, and
+    the lowest and highest draw. Sources that do not depend on the seed (``seed-maps``)
+    are left out, of ``all`` too.
+    """
+    groups: dict[tuple[str, str], dict[int, list[Record]]] = {}
+    for r in records:
+        if r.source in _ONE_DRAW:
+            continue
+        for src in (r.source, "all"):
+            groups.setdefault((src, r.method), {}).setdefault(r.draw, []).append(r)
+    order = {name: i for i, name in enumerate(SOURCES)} | {"all": len(SOURCES)}
+    rows = []
+    for (src, method), draws in sorted(groups.items(),
+                                       key=lambda kv: (order.get(kv[0][0], 9), kv[0][1])):
+        if len(draws) < 2:
+            continue
+
+        def strict(rs: list[Record]) -> tuple[int, int]:
+            hi = [r for r in rs if r.overlap >= 0.4]
+            return sum(r.accepted and r.correct(STRICT) for r in hi), len(hi)
+
+        each = {d: strict(rs) for d, rs in sorted(draws.items())}
+        rates = [_rate(*v) for v in each.values() if v[1]]
+        pooled = [r for rs in draws.values() for r in rs]
+        hits, n = strict(pooled)
+        rows.append({
+            "source": src, "method": method,
+            "draws": {str(d): {"pairs": v[1], "strict_pct": _rate(*v),
+                               "false_accept_pct": _rate(
+                                   sum(r.accepted and not r.correct(LOOSE) for r in draws[d]),
+                                   len(draws[d]))}
+                      for d, v in each.items()},
+            "pooled_pairs": n, "pooled_strict_pct": _rate(hits, n),
+            "lowest_pct": min(rates) if rates else float("nan"),
+            "highest_pct": max(rates) if rates else float("nan"),
+        })
+    return rows
 
 
 def _rate(hits: int, n: int) -> float:
@@ -179,6 +253,30 @@ def _table(rows: list[dict[str, Any]], title: str) -> Table:
     return table
 
 
+def _draw_table(rows: list[dict[str, Any]], seeds: list[int]) -> Table:
+    table = Table(title="strict ok % at overlap >= 0.4 per draw (pairs), and pooled")
+    for col in ("source", "method", *[f"seed {s}" for s in seeds], "pooled", "lowest",
+                "false acc % (worst draw)"):
+        table.add_column(col, justify="left" if col in ("source", "method") else "right")
+    for r in rows:
+        cells = []
+        for s in seeds:
+            d = r["draws"].get(str(s))
+            cells.append("-" if d is None else f"{d['strict_pct']:.1f} ({d['pairs']})")
+        worst = max(d["false_accept_pct"] for d in r["draws"].values())
+        table.add_row(r["source"], r["method"], *cells,
+                      f"{r['pooled_strict_pct']:.1f} ({r['pooled_pairs']})",
+                      f"{r['lowest_pct']:.1f}", f"{worst:.1f}")
+    return table
+
+
+def _seeds(text: str) -> list[int]:
+    try:
+        return [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise ConfigError(f"--seeds: comma-separated integers, got {text!r}") from None
+
+
 def _main(args: argparse.Namespace) -> int:
     from mrgs.cli.args import output_file
 
@@ -191,15 +289,20 @@ def _main(args: argparse.Namespace) -> int:
         if args.verbose_pairs:
             console.log(msg)
 
-    records = run_bench(args.pairs, args.seed, methods, sources, args.split, progress,
+    seeds = _seeds(args.seeds) if args.seeds else [args.seed]
+    records = run_draws(args.pairs, seeds, methods, sources, args.split, progress,
                         args.render)
     rows = summarize(records)
-    title = (f"mrgs bench fusion: {args.pairs} pairs per source, seed {args.seed}, "
+    which = f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {','.join(map(str, seeds))} pooled"
+    title = (f"mrgs bench fusion: {args.pairs} pairs per source, {which}, "
              f"split {args.split} (CPU seconds per pair)")
     console.print(_table(rows, title))
+    draws = per_draw(records)
+    if draws:
+        console.print(_draw_table(draws, seeds))
     if args.json:
-        doc = {"pairs": args.pairs, "seed": args.seed, "split": args.split,
-               "methods": methods, "sources": sources, "summary": rows,
+        doc = {"pairs": args.pairs, "seed": seeds[0], "seeds": seeds, "split": args.split,
+               "methods": methods, "sources": sources, "summary": rows, "draws": draws,
                "records": [asdict(r) for r in records]}
         Path(args.json).write_text(json.dumps(doc, indent=1))
     return 0
@@ -212,6 +315,8 @@ def register(sub: Any) -> None:
         description=__doc__.split("\n\n")[0] if __doc__ else None)
     p.add_argument("--pairs", type=int, default=40, help="pairs per source (default 40)")
     p.add_argument("--seed", type=int, default=0, help="seed of the pair generation")
+    p.add_argument("--seeds", metavar="S,S,...",
+                   help="several draws in one run (e.g. 0,1,2,3): pooled, and per draw")
     p.add_argument("--methods", default="auto,hough,features,mexplore",
                    help="comma-separated methods (auto, hough, features, mexplore)")
     p.add_argument("--sources", default=",".join(SOURCES),
