@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mrgs.fusion import FusionConfig, align
+from mrgs.fusion import Alignment, FusionConfig, align
+from mrgs.geometry import FloatArray, Pose2
 from mrgs.grid import OccupancyGrid
 from mrgs.io.carmen import read_scans
 from mrgs.mapping import map_stream
@@ -45,12 +46,12 @@ def fr079_64(data_file: Callable[[str], Path]) -> list[RobotRun]:
     return _runs(data_file("fr079/freiburg-079-corrected.log.gz"))
 
 
-def _right(res: object, truth: object) -> bool:
-    dt, dr = res.transform.distance(truth)  # type: ignore[attr-defined]
-    return bool(res.accepted and dt <= 0.5 and math.degrees(dr) <= 3.0)  # type: ignore[attr-defined]
+def _right(res: Alignment, truth: Pose2) -> bool:
+    dt, dr = res.transform.distance(truth)
+    return res.accepted and dt <= 0.5 and math.degrees(dr) <= 3.0
 
 
-def _fixed(cfg: FusionConfig, method: str, pts: object) -> int:
+def _fixed(cfg: FusionConfig, method: str, pts: FloatArray) -> int:
     return cfg.refine_top if method == "hough" else cfg.feature_max_hypotheses
 
 
