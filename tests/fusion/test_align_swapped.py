@@ -37,11 +37,11 @@ def fr079_64(data_file: Callable[[str], Path]) -> list[RobotRun]:
     return _runs(data_file("fr079/freiburg-079-corrected.log.gz"))
 
 
-@pytest.mark.parametrize(("a", "b"), [(15, 13), (26, 28)])
+@pytest.mark.parametrize(("a", "b"), [(8, 7), (39, 41)])
 def test_a_rival_found_only_from_the_other_side_keeps_a_wrong_placement_out(
         fr079_64: list[RobotRun], monkeypatch: pytest.MonkeyPatch, a: int, b: int) -> None:
     """Small first maps of one corridor: the search from A's side ranks a placement
-    4-15 m off first, with no distinct rival of comparable evidence; the search from
+    12-15 m off first, with no distinct rival of comparable evidence; the search from
     B's side proposes one, so the alignment is ambiguous, not accepted."""
     ma, mb = _first_map(fr079_64[a]), _first_map(fr079_64[b])
     truth = relative_truth(fr079_64[a], fr079_64[b])
@@ -49,7 +49,7 @@ def test_a_rival_found_only_from_the_other_side_keeps_a_wrong_placement_out(
     assert not res.accepted and res.reason.startswith("ambiguous"), res
     monkeypatch.setattr(align_module, "_other_side", lambda *args: [])
     one_sided = align(ma, mb)
-    assert one_sided.accepted and one_sided.transform.distance(truth)[0] > 3.0, one_sided
+    assert one_sided.accepted and one_sided.transform.distance(truth)[0] > 5.0, one_sided
 
 
 def test_other_sides_optima_are_scored_as_this_pairs(fr079_64: list[RobotRun]) -> None:

@@ -137,8 +137,8 @@ def _refined(pair: Pair, methods: tuple[str, ...], pts: FloatArray, a_normals: F
     total = 0
     for name, hyps in _proposals(pair, methods):
         total += len(hyps)
-        scored.extend(_refine(pair, _select(pair, hyps, _kept(pair.config, name, pts)),
-                              pts, a_normals))
+        scored.extend(_refine(pair, _select(pair, hyps, _kept(pair.config, name)), pts,
+                              a_normals))
     scored.sort(key=lambda s: _rank(pair, s))
     return scored, total
 
@@ -172,22 +172,9 @@ def _in_turn(pair: Pair, methods: tuple[str, ...]) -> Proposals:
     return [(name, METHODS[name](pair)) for name in methods]
 
 
-def _kept(cfg: FusionConfig, method: str, pts: FloatArray) -> int:
-    """How many distinct hypotheses of ``method`` are refined.
-
-    The feature method proposes ``feature_max_hypotheses``, all refined. The Hough method
-    proposes many more peaks than it refines, and refining one costs about B's sampled
-    points times the ICP iterations. So the ``refine_top`` of a map with all
-    ``icp_points`` samples is a budget of point-iterations: a map with fewer occupied
-    cells refines proportionally more peaks (``refine_top · icp_points / len(pts)``) for
-    the same cost. Those are the small maps, whose few straight walls fit many places; the
-    more of their peaks are refined, the better the runner-ups sample what a wrong
-    placement can score (the margin, :func:`_margin`).
-    """
-    if method != "hough":
-        return cfg.feature_max_hypotheses
-    budget = cfg.refine_top * cfg.icp_points / max(len(pts), 1)
-    return max(cfg.refine_top, int(budget))
+def _kept(cfg: FusionConfig, method: str) -> int:
+    """How many distinct hypotheses of ``method`` are refined."""
+    return cfg.refine_top if method == "hough" else cfg.feature_max_hypotheses
 
 
 def _other_side(pair: Pair, scored: list[_Scored], proposals: Proposals,
@@ -209,7 +196,7 @@ def _other_side(pair: Pair, scored: list[_Scored], proposals: Proposals,
     done = [s.local for s in scored]
     out: list[_Scored] = []
     for name, hyps in proposals:
-        for h in _select(swapped, hyps, _kept(cfg, name, pts)):
+        for h in _select(swapped, hyps, _kept(cfg, name)):
             m = pair.to_local(h.transform.inverse())
             if all(pair.displacement(m, d) > half for d in done):
                 done.append(m)
