@@ -138,6 +138,10 @@ def run_bench(pairs: int, seed: int, methods: list[str], sources: list[str], spl
     return records
 
 
+#: Sources that do not depend on the seed (run with the first draw only).
+_ONE_DRAW = ("seed-maps",)
+
+
 def run_draws(pairs: int, seeds: Sequence[int], methods: list[str], sources: list[str],
               split: str, progress: Callable[[str], None] | None = None,
               render: Path | None = None) -> list[Record]:
@@ -159,50 +163,48 @@ def run_draws(pairs: int, seeds: Sequence[int], methods: list[str], sources: lis
     return records
 
 
-#: Sources that do not depend on the seed (run with the first draw only).
-_ONE_DRAW = ("seed-maps",)
-
-
 def per_draw(records: list[Record]) -> list[dict[str, Any]]:
     """Per (source, method): each draw's strict rate at overlap >= 0.4, and the pool.
 
     Rows also give each draw's pair count and false-accept rate over all its pairs, and
-    the lowest and highest draw. Sources that do not depend on the seed (``seed-maps``)
-    are left out, of ``all`` too.
+    the lowest and highest draw; the rates are :func:`summarize`'s, per draw. Sources
+    that do not depend on the seed (``seed-maps``) are left out, of ``all`` too.
     """
-    groups: dict[tuple[str, str], dict[int, list[Record]]] = {}
-    for r in records:
-        if r.source in _ONE_DRAW:
+    kept = [r for r in records if r.source not in _ONE_DRAW]
+    by_draw: dict[int, list[Record]] = {}
+    for r in kept:
+        by_draw.setdefault(r.draw, []).append(r)
+    if len(by_draw) < 2:
+        return []
+
+    def rows_of(rs: list[Record]) -> dict[tuple[str, str, str], dict[str, Any]]:
+        return {(row["source"], row["band"], row["method"]): row for row in summarize(rs)}
+
+    each = {d: rows_of(rs) for d, rs in sorted(by_draw.items())}
+    pooled = rows_of(kept)
+    out = []
+    for src, band, method in pooled:   # summarize's order
+        if band != "all":
             continue
-        for src in (r.source, "all"):
-            groups.setdefault((src, r.method), {}).setdefault(r.draw, []).append(r)
-    order = {name: i for i, name in enumerate(SOURCES)} | {"all": len(SOURCES)}
-    rows = []
-    for (src, method), draws in sorted(groups.items(),
-                                       key=lambda kv: (order.get(kv[0][0], 9), kv[0][1])):
+        draws = {}
+        for d, rows in each.items():
+            hi, every = rows.get((src, ">=0.4", method)), rows.get((src, "all", method))
+            if every is not None:
+                draws[str(d)] = {"pairs": hi["pairs"] if hi else 0,
+                                 "strict_pct": hi["strict_pct"] if hi else float("nan"),
+                                 "false_accept_pct": every["false_accept_pct"]}
         if len(draws) < 2:
             continue
-
-        def strict(rs: list[Record]) -> tuple[int, int]:
-            hi = [r for r in rs if r.overlap >= 0.4]
-            return sum(r.accepted and r.correct(STRICT) for r in hi), len(hi)
-
-        each = {d: strict(rs) for d, rs in sorted(draws.items())}
-        rates = [_rate(*v) for v in each.values() if v[1]]
-        pooled = [r for rs in draws.values() for r in rs]
-        hits, n = strict(pooled)
-        rows.append({
-            "source": src, "method": method,
-            "draws": {str(d): {"pairs": v[1], "strict_pct": _rate(*v),
-                               "false_accept_pct": _rate(
-                                   sum(r.accepted and not r.correct(LOOSE) for r in draws[d]),
-                                   len(draws[d]))}
-                      for d, v in each.items()},
-            "pooled_pairs": n, "pooled_strict_pct": _rate(hits, n),
+        rates = [v["strict_pct"] for v in draws.values() if v["pairs"]]
+        hi = pooled.get((src, ">=0.4", method))
+        out.append({
+            "source": src, "method": method, "draws": draws,
+            "pooled_pairs": hi["pairs"] if hi else 0,
+            "pooled_strict_pct": hi["strict_pct"] if hi else float("nan"),
             "lowest_pct": min(rates) if rates else float("nan"),
             "highest_pct": max(rates) if rates else float("nan"),
         })
-    return rows
+    return out
 
 
 def _rate(hits: int, n: int) -> float:
