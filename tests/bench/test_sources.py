@@ -34,6 +34,8 @@ def room(res: float = 0.05) -> OccupancyGrid:
     data[10, 10:150] = data[109, 10:150] = 100
     data[10:110, 10] = data[10:110, 149] = 100
     data[40:80, 60] = 100
+    data[40:80, 100:102] = 100          # a 2-cell wall
+    data[40:80, 120:125] = 100          # a 5-cell pillar
     return OccupancyGrid(data, res)
 
 
@@ -50,6 +52,20 @@ def test_every_perturbation_keeps_the_frame_and_changes_walls() -> None:
             assert not np.array_equal(p.data >= 65, g.data >= 65), name
     with pytest.raises(ValueError, match="unknown perturbation"):
         perturb(g, "melt", rng)
+
+
+def test_thin_peels_thick_walls_and_never_removes_a_thin_one() -> None:
+    g = room()
+    thin = perturb(g, "thin", np.random.default_rng(0)).data >= 65
+    walls = g.data >= 65
+    assert not (thin & ~walls).any()
+    assert thin[10, 10:150].all() and thin[109, 10:150].all()    # 1-cell walls kept
+    assert thin[41:79, 60].all() and thin[41:79, 100:102].all()   # (free ends shortened)
+    assert thin[40:80, 100:102].sum() >= 2 * 38                   # 2-cell wall kept
+    # the pillar loses its free faces: columns 120 and 124, rows 40 and 79
+    assert not thin[45:75, 120].any() and not thin[45:75, 124].any()
+    assert thin[41:79, 121:124].all()
+    assert not thin[40, 121:124].any() and not thin[79, 121:124].any()
 
 
 def test_walls_two_cells_thicker_still_agree_at_the_truth() -> None:

@@ -2,9 +2,10 @@
 
 Each keeps B's world frame (so a pair's ground truth still holds) and changes its
 cells the way real maps differ: walls thicker (``dilate-k``: occupied grown by
-``k`` cells into known space), walls thinner (``thin``: every occupied cell that
-borders free space on one side and occupied on the other becomes free, as a
-mapper with a shorter hit kernel draws it), walls offset by a cell (``shift``),
+``k`` cells into known space), walls thinner (``thin``: a wall cell that
+borders free space on one side, with two more wall cells behind it on the other,
+becomes free, as a mapper with a shorter hit kernel draws it; 1- and 2-cell walls
+stay), walls offset by a cell (``shift``),
 salt noise (``salt``: 2 % of free cells flipped to occupied, 10 % of walls removed),
 and another resolution (``resample-r``: the grid rebuilt at ``r`` times its cell
 size, occupied winning when coarsening).
@@ -33,14 +34,29 @@ def _dilate(grid: OccupancyGrid, k: int) -> OccupancyGrid:
     return grid.with_data(out)
 
 
+def _shifted(mask: np.ndarray, dr: int, dc: int) -> np.ndarray:
+    """``mask`` read at ``(r + dr, c + dc)``, False outside the grid."""
+    h, w = mask.shape
+    out = np.zeros_like(mask)
+    out[max(0, -dr):h - max(0, dr), max(0, -dc):w - max(0, dc)] = \
+        mask[max(0, dr):h - max(0, -dr), max(0, dc):w - max(0, -dc)]
+    return out
+
+
 def _thin(grid: OccupancyGrid) -> OccupancyGrid:
-    occ = (grid.data >= 65).astype(np.uint8)
-    free = ((grid.data >= 0) & (grid.data <= 25)).astype(np.uint8)
-    cross = np.array([[0, 1, 0], [1, 0, 1], [0, 1, 0]], np.uint8)
-    near_free = cv2.dilate(free, cross).astype(bool)
-    near_occ = cv2.filter2D(occ, -1, cross.astype(np.float32), borderType=cv2.BORDER_CONSTANT)
-    # a wall cell on the free side of a wall at least two cells thick
-    drop = occ.astype(bool) & near_free & (near_occ >= 2)
+    """Peel one cell off each free face of walls at least three cells thick.
+
+    A wall cell goes free when, along one axis, free space lies on one side and the
+    next two cells on the other side are walls. A 1- or 2-cell wall never qualifies,
+    so thin walls stay walls (as a shorter hit kernel draws them) instead of vanishing.
+    """
+    occ = grid.data >= 65
+    free = (grid.data >= 0) & (grid.data <= 25)
+    drop = np.zeros_like(occ)
+    for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        drop |= (_shifted(free, -dr, -dc) & _shifted(occ, dr, dc)
+                 & _shifted(occ, 2 * dr, 2 * dc))
+    drop &= occ
     out = grid.data.copy()
     out[drop] = FREE
     return grid.with_data(out)
