@@ -507,7 +507,8 @@ def test_bench_compression_creates_output_folders(tmp_path: Path) -> None:
     f = Files(tmp_path)
     js, png = tmp_path / "new" / "deep" / "c.json", tmp_path / "new2" / "c.png"
     assert main(["bench", "compression", "--data", str(_compression_data(f)), "--runs", "1",
-                 "--codec", "lz4", "--json", str(js), "--plot", str(png)]) == 0
+                 "--codec", "lz4", "--killian", "none", "--json", str(js),
+                 "--plot", str(png)]) == 0
     assert "datasets" in json.loads(js.read_text())
     assert png.stat().st_size > 0
 
