@@ -360,6 +360,10 @@ def kill_placed(lab: NetLab, team: Team, victim: str, others: Sequence[str]) -> 
     maps = team.root / victim / "state" / "maps"
     team.wait("teammates' maps in the victim's state folder", lambda: (
         all((maps / f"{r}.npz").is_file() for r in others), f"{maps} lacks a teammate"), 60)
+    # and the teammates' map outputs (written every write interval) hold the victim's
+    written = [team.root / r / "maps" / f"{victim}.yaml" for r in others]
+    team.wait("the victim's map written by every teammate", lambda: (
+        all(p.is_file() for p in written), f"not all of {[str(p) for p in written]}"), 60)
     old = team.status(victim)
     assert old is not None
     team.kill9(victim)
