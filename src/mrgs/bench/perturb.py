@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 
 from mrgs.fusion.resample import resample
 from mrgs.grid import FREE, OCCUPIED, OccupancyGrid
@@ -34,7 +35,7 @@ def _dilate(grid: OccupancyGrid, k: int) -> OccupancyGrid:
     return grid.with_data(out)
 
 
-def _shifted(mask: np.ndarray, dr: int, dc: int) -> np.ndarray:
+def _shifted(mask: npt.NDArray[np.bool_], dr: int, dc: int) -> npt.NDArray[np.bool_]:
     """``mask`` read at ``(r + dr, c + dc)``, False outside the grid."""
     h, w = mask.shape
     out = np.zeros_like(mask)
