@@ -178,3 +178,27 @@ def test_stop_signals_act_while_the_main_thread_is_busy_in_c() -> None:
         busy_until = time.monotonic()
         assert signals.event.wait(10)
     assert acted and acted[0][0] < busy_until and acted[0][1] is False
+
+
+_STUCK = textwrap.dedent("""
+    import logging, re, sys, threading
+    from mrgs.node.launch import end_within
+    logging.basicConfig(stream=sys.stderr)
+    end_within(1.0, code=7)
+    if sys.argv[1] == "python":   # a shutdown waiting on a thread that never ends
+        threading.Event().wait()
+    else:                         # one C call that holds the GIL: no Python thread runs
+        re.match(r"(a+)+$", "a" * 64 + "b")
+""")
+
+
+@pytest.mark.parametrize("stuck", ["python", "gil"])
+def test_a_stopping_process_ends_by_its_deadline_however_it_is_stuck(stuck: str) -> None:
+    # (the regular expression alone would run for 2**64 steps: the timeout is the bound)
+    proc = subprocess.run([sys.executable, "-c", _STUCK, stuck], capture_output=True, check=False,
+                          timeout=60)
+    if stuck == "python":   # the daemon thread's last word, then its exit code
+        assert proc.returncode == 7, proc.stderr
+        assert b"after the stop request: exiting now" in proc.stderr
+    else:                   # the timer's SIGALRM, in the kernel
+        assert proc.returncode == -signal.SIGALRM, proc.stderr

@@ -126,6 +126,12 @@ def _robots_of(out: Path) -> list[int]:
     return pids
 
 
+def _logs(out: Path) -> str:
+    """The end of each robot's log (what a failed stop says about where it waited)."""
+    return "".join(f"\n--- {p.parent.name}:\n" + "".join(p.read_text().splitlines(True)[-8:])
+                   for p in sorted(out.glob("*/robot.log")))
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="needs /proc")
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGKILL],
@@ -144,7 +150,8 @@ def test_stopped_mission_leaves_no_robot_running(tmp_path: Path, signum: int) ->
         t0 = time.monotonic()
         # The spec: no robot of the mission is alive 5 s after the signal.
         gone = _poll(lambda: not _robots_of(out), 5.0)
-        assert gone, f"robots still running 5 s after {signal.Signals(signum).name}"
+        assert gone, (f"robots still running 5 s after {signal.Signals(signum).name}: "
+                      + _logs(out))
         print(f"{signal.Signals(signum).name}: no robot left after "
               f"{time.monotonic() - t0:.2f} s (machine under load)")
         mission.wait(60)

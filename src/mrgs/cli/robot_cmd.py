@@ -238,12 +238,21 @@ def _serve_dashboard(transport: Any, team: str, key: bytes, port: int) -> Callab
 
 #: Seconds a stopping robot waits for the fusion in progress, so that it exits within 2 s.
 STOP_GRACE = 1.0
+#: Seconds after a stop request past which the robot process ends however its shutdown
+#: stands (a mission's robots must all be gone 5 s after the mission is stopped).
+STOP_DEADLINE = 4.0
 
 
 def _run_node(node: Any, robot_id: str, args: argparse.Namespace,
               signals: StopSignals) -> None:
     """Run the node until a stop signal (SIGTERM, SIGINT, SIGHUP) or ``--duration``."""
-    signals.then(lambda: node.stop(grace=STOP_GRACE))
+    from mrgs.node.launch import end_within
+
+    def stop() -> None:
+        node.stop(grace=STOP_GRACE)
+        end_within(STOP_DEADLINE)
+
+    signals.then(stop)
     log.info("robot %s (%s) in team %s", robot_id, args.mode, args.team)
     node.run(duration=args.duration)
     if node.source_error is not None:

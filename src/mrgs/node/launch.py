@@ -54,6 +54,7 @@ __all__ = [
     "Runner",
     "StopSignals",
     "TeamLauncher",
+    "end_within",
     "robot_argv",
     "watch_parent",
     "write_key",
@@ -281,6 +282,32 @@ def _set_parent_death_signal(signum: int) -> bool:
         return int(libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0)) == 0
     except (OSError, AttributeError):
         return False
+
+
+def end_within(seconds: float, code: int = 1) -> None:
+    """Make sure this process is gone ``seconds`` after now, whatever its shutdown waits on.
+
+    Called on a stop request: a graceful stop takes under 2 s, but one blocked step (a
+    join on a stuck thread, a session close, interpreter finalization) must not keep a
+    robot alive after its launcher is gone. A daemon thread logs and ends the process
+    (``os._exit(code)``) at ``0.9 * seconds``; the real-time timer's SIGALRM, whose default
+    action ends the process in the kernel, covers the case where no Python code can run
+    any more (finalization). Only for a process of its own (``mrgs robot``): the timer is
+    process-wide.
+    """
+    t0 = time.monotonic()
+
+    def last_word() -> None:
+        time.sleep(0.9 * seconds)
+        log.error("still stopping %.1f s after the stop request: exiting now",
+                  time.monotonic() - t0)
+        for handler in logging.getLogger().handlers:
+            with contextlib.suppress(Exception):
+                handler.flush()
+        os._exit(code)
+
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    threading.Thread(target=last_word, name="mrgs-stop-deadline", daemon=True).start()
 
 
 def watch_parent(signals: StopSignals | None = None) -> bool:

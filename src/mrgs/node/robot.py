@@ -35,10 +35,11 @@ channel (:mod:`mrgs.node.traffic`).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 from mrgs.dam import MapDam
@@ -226,24 +227,33 @@ class RobotNode:
                                                      self.stream.on_query))
 
     def _shutdown(self, replayer: threading.Thread | None) -> None:
+        steps = _Steps()
         self.stop_event.set()
         self.ingress.close()
         if replayer is not None:
-            replayer.join(5)
+            with steps("replay"):
+                replayer.join(5)
         if not self._source_done:
-            self.stream.own.flush()   # a stop: what the dam holds back still goes out
+            with steps("flush"):
+                self.stream.own.flush()   # a stop: what the dam holds back still goes out
         if self.worker is not None:
-            idle = self.worker.wait_idle(self.stop_grace)
-            self.worker.stop(self.stop_grace if idle else 0.0)   # a daemon thread
-        self.stream.stop()
-        self.files.write_maps(force=True)
-        self.files.save_state(self.stream)
-        self.reporter.report()
-        for h in reversed(self._handles):
-            try:
-                h.close()
-            except Exception:
-                log.debug("closing a declaration failed", exc_info=True)
+            with steps("fusion"):
+                idle = self.worker.wait_idle(self.stop_grace)
+                self.worker.stop(self.stop_grace if idle else 0.0)   # a daemon thread
+        with steps("stream"):
+            self.stream.stop()
+        with steps("files"):
+            self.files.write_maps(force=True)
+            self.files.save_state(self.stream)
+        with steps("status"):
+            self.reporter.report()
+        with steps("undeclare"):
+            for h in reversed(self._handles):
+                try:
+                    h.close()
+                except Exception:
+                    log.debug("closing a declaration failed", exc_info=True)
+        steps.log_if_slow(SLOW_STOP)
 
     def stop(self, grace: float | None = None) -> None:
         """Ask :meth:`run` to return, waiting at most ``grace`` s for a fusion in progress."""
@@ -306,6 +316,33 @@ class RobotNode:
     def _report(self) -> None:
         """Take a status sample and write ``status.json`` now."""
         self.reporter.report()
+
+
+#: Seconds of shutdown past which the robot's log says where the time went.
+SLOW_STOP = 1.5
+
+
+class _Steps:
+    """How long each step of a shutdown took (``with steps("name"): ...``)."""
+
+    def __init__(self) -> None:
+        self.t0 = time.monotonic()
+        self.took: dict[str, float] = {}
+        self.current = ""
+
+    @contextlib.contextmanager
+    def __call__(self, name: str) -> Iterator[None]:
+        self.current, t = name, time.monotonic()
+        try:
+            yield
+        finally:
+            self.took[name] = time.monotonic() - t
+
+    def log_if_slow(self, limit: float) -> None:
+        total = time.monotonic() - self.t0
+        if total > limit:
+            log.warning("the node took %.1f s to stop (%s)", total, ", ".join(
+                f"{k} {v:.1f} s" for k, v in self.took.items() if v >= 0.05))
 
 
 def fusion_worker(cfg: NodeConfig, on_result: Callable[[FusionResult], None]
