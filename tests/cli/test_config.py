@@ -132,7 +132,13 @@ def test_mission_passes_dam_and_stream_options_to_its_robots(tmp_path: Path) -> 
     plain = robot_argv(RobotPlan("robot1", "distributed", "a.bag"),
                        MissionConfig(out=tmp_path, robot_args=robot_passthrough(
                            resolved(["mission"]))), "team", tmp_path / "k", 7000, [])
-    assert not any(a.startswith(("--dam-", "--stream-", "--footprint-")) for a in plain)
+    assert not any(a.startswith(("--dam-", "--stream-", "--footprint-", "--skip-"))
+                   for a in plain)
+    cut = robot_argv(RobotPlan("robot1", "distributed", "a.bag"),
+                     MissionConfig(out=tmp_path, robot_args=robot_passthrough(
+                         resolved(["mission", "--skip-empty", "5"]))), "team", tmp_path / "k",
+                     7000, [])
+    assert resolved(cut[cut.index("robot"):]).skip_empty == 5.0
 
 
 def test_robot_builds_its_stream_config_from_the_options() -> None:

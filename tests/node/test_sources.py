@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mrgs.datasets import bundled_dir
 from mrgs.geometry import Pose2
@@ -84,3 +86,53 @@ def test_replay_paces_poses_and_maps_alike() -> None:
     for item in replay(items, 2.0, Stop(), clock):
         seen.append((item.stamp, now[0]))
     assert seen == [(0.0, 0.0), (1.0, 0.5), (2.0, 1.0), (3.0, 1.5), (4.0, 2.0)]
+
+
+class _FakeClock:
+    """A clock that a replay's waits advance (no real sleeping)."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+        clock = self
+
+        class Stop(threading.Event):
+            def wait(self, timeout: float | None = None) -> bool:
+                clock.now += timeout or 0.0
+                return False
+
+        self.stop = Stop()
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _schedule(stamps: list[float], speed: float, max_gap: float | None) -> list[float]:
+    clock = _FakeClock()
+    items = [SourcePose(t, Pose2()) for t in stamps]
+    return [clock.now for _ in replay(items, speed, clock.stop, clock, max_gap=max_gap)]
+
+
+def test_replay_cuts_an_empty_stretch_to_skip_empty(caplog: pytest.LogCaptureFixture) -> None:
+    # CSAIL's corrected log: every stamp equal, then one jump of 10,000 s.
+    stamps = [0.0, 0.0, 1.0, 10_001.0, 10_002.0, 4_294_970_000.0]
+    with caplog.at_level("WARNING", logger="mrgs.node.sources"):
+        got = _schedule(stamps, 2.0, 60.0)
+    assert got == pytest.approx([0.0, 0.0, 0.5, 30.5, 31.0, 61.0])
+    assert [r.getMessage() for r in caplog.records] == [
+        "the source's time jumps 10000 s at stamp 10001.000: replayed as 60 s (--skip-empty)"]
+    assert _schedule(stamps[:5], 2.0, None)[-1] == pytest.approx(5001.0)   # as recorded
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-1e3, 1e4, allow_nan=False), min_size=1, max_size=30),
+       st.floats(0.1, 10.0), st.floats(0.5, 100.0))
+def test_replay_schedule_is_monotone_and_each_step_bounded(stamps: list[float], speed: float,
+                                                            gap: float) -> None:
+    got = _schedule(stamps, speed, gap)
+    assert len(got) == len(stamps) and got[0] == 0.0
+    steps = [b - a for a, b in itertools.pairwise(got)]
+    assert all(-1e-9 <= s <= gap / speed + 1e-6 for s in steps)
+    # without a cut, the schedule is the recording's (its running maximum) time
+    if all(b - a <= gap for a, b in itertools.pairwise(stamps)):
+        peak = list(itertools.accumulate(stamps, max))
+        assert got == pytest.approx([(p - stamps[0]) / speed for p in peak], abs=1e-6)

@@ -20,9 +20,13 @@ DEFAULT_RADIUS = 0.30
 __all__ = ["add_dam_stream_options", "dam_policy", "robot_passthrough", "stream_config"]
 
 
+#: Seconds of recording time past which an empty stretch of a replayed source is cut.
+SKIP_EMPTY = 60.0
+
+
 def add_dam_stream_options(p: argparse.ArgumentParser) -> None:
-    """Add the ``--dam-*``, ``--stream-*``, ``--footprint-radius`` and ``--share-deadline``
-    options to ``p``."""
+    """Add the ``--dam-*``, ``--stream-*``, ``--footprint-radius``, ``--share-deadline``
+    and ``--skip-empty`` options to ``p``."""
     g = p.add_argument_group("map dam and map stream")
     g.add_argument("--dam-interval", type=number(float, 0), default=5.0, metavar="SECONDS",
                    help="map dam: minimum seconds between published maps (default: 5)")
@@ -59,6 +63,13 @@ def add_dam_stream_options(p: argparse.ArgumentParser) -> None:
                    help="global searches are divided across the team and shared; a robot "
                         "searches a teammate's pair itself after this many seconds without "
                         "its result (default: 8; 0 = every robot searches every pair)")
+    r = p.add_argument_group("replay")
+    r.add_argument("--skip-empty", type=number(float, 0, above=True), default=SKIP_EMPTY,
+                   metavar="SECONDS",
+                   help="a stretch of the recording with nothing in it for longer than this "
+                        "is replayed as this long, like rosbag play --skip-empty (a log "
+                        "whose clock jumps: CSAIL's 10,000 s, Infinite Corridor's 32-bit "
+                        f"wrap; default: {SKIP_EMPTY:g})")
 
 
 def dam_policy(args: argparse.Namespace) -> Any:

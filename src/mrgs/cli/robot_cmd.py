@@ -170,6 +170,7 @@ def run(args: argparse.Namespace) -> int:
         dam=dam, stream=stream,
         poses=PosePolicy(rate=args.pose_rate, heartbeat=args.pose_heartbeat),
         footprint_radius=args.footprint_radius, share_deadline=args.share_deadline,
+        skip_empty=args.skip_empty,
     )
     options = ZenohOptions(listen=tuple(args.listen), connect=tuple(args.connect),
                            multicast_scouting=not args.no_multicast,

@@ -58,6 +58,9 @@ class NodeConfig:
     #: Global searches divided across the team and shared (:mod:`mrgs.node.alignments`): a
     #: teammate's pair is searched here after this many seconds without its result (0: off).
     share_deadline: float = 8.0
+    #: Seconds of source time past which an empty stretch is replayed as this long
+    #: (:func:`mrgs.node.sources.replay`; ``None``: replayed as recorded).
+    skip_empty: float | None = 60.0
 
     @property
     def maps_own(self) -> bool:

@@ -266,7 +266,8 @@ class RobotNode:
     def _replay(self) -> None:
         assert self.source is not None
         try:
-            for item in replay(self.source, self.cfg.speed, self.stop_event):
+            for item in replay(self.source, self.cfg.speed, self.stop_event,
+                               max_gap=self.cfg.skip_empty):
                 if isinstance(item, SourcePose) and self.cfg.speed > 0:
                     # A replayed pose happens now, on this robot's clock (see poses).
                     item = SourcePose(time.time(), item.pose)  # noqa: PLW2901

@@ -23,6 +23,7 @@ Source specs (``mrgs robot --source SPEC``):
 from __future__ import annotations
 
 import itertools
+import logging
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -40,6 +41,8 @@ if TYPE_CHECKING:
 __all__ = ["POSE_RATE", "BagSource", "ScansSource", "SourceItem", "SourceMap", "SourcePose",
            "SourceSpec", "load_source", "looped", "merge_poses", "parse_source", "replay",
            "scan_maps"]
+
+log = logging.getLogger(__name__)
 
 _BAG_SUFFIXES = {".bag", ".db3", ".mcap"}
 _LOG_SUFFIXES = {".log", ".clf", ".gz", ".bz2", ".carmen"}
@@ -275,21 +278,35 @@ def scan_maps(scans: Scans, every: int, resolution: float, frame_id: str
 
 
 def replay(items: Iterable[SourceItem], speed: float, stop: threading.Event,
-           clock: Callable[[], float] = time.monotonic) -> Iterator[SourceItem]:
+           clock: Callable[[], float] = time.monotonic, max_gap: float | None = None
+           ) -> Iterator[SourceItem]:
     """Yield items at the wall-clock times their stamps call for, ``speed`` times faster.
 
     ``speed <= 0`` yields as fast as the consumer takes them. Stops early when ``stop``
-    is set.
+    is set. The schedule advances by each step between consecutive stamps: a step back
+    in time counts as none, and a step longer than ``max_gap`` seconds (a recording
+    paused, or a clock that jumps: CSAIL's corrected log by 10,000 s, Infinite
+    Corridor's by a 32-bit wrap) counts as ``max_gap``, as ``rosbag play --skip-empty``
+    does. The first such cut is logged.
     """
-    t0: float | None = None
+    elapsed = 0.0
+    last: float | None = None
     wall0 = clock()
+    cuts = 0
     for item in items:
         if stop.is_set():
             return
-        if t0 is None:
-            t0 = item.stamp
+        step = 0.0 if last is None else max(0.0, item.stamp - last)
+        if max_gap is not None and step > max_gap:
+            if not cuts:
+                log.warning("the source's time jumps %.0f s at stamp %.3f: replayed as "
+                            "%.0f s (--skip-empty)", step, item.stamp, max_gap)
+            cuts += 1
+            step = max_gap
+        elapsed += step
+        last = item.stamp if last is None else max(last, item.stamp)
         if speed > 0:
-            delay = wall0 + (item.stamp - t0) / speed - clock()
+            delay = wall0 + elapsed / speed - clock()
             if delay > 0 and stop.wait(delay):
                 return
         yield item
