@@ -11,7 +11,7 @@ import numpy as np
 from mrgs import fusion
 from mrgs.bench.pairs import rotated_copy
 from mrgs.fusion import FusionConfig, align, placement_stats
-from mrgs.fusion.verify import decide
+from mrgs.fusion.verify import PlacementStats, decide
 from mrgs.geometry import Pose2
 from mrgs.grid import CellBounds, OccupancyGrid
 from mrgs.io.mapfile import load_map
@@ -54,6 +54,25 @@ def test_decide_names_the_failed_check(data_file: Callable[[str], Path]) -> None
     assert "corridor" in decide(stats, 0.9, 0.1, grid.resolution, cfg)
     assert "acceptance" in decide(stats, 0.9, 10.0, grid.resolution,
                                   FusionConfig(min_acceptance=1.1))
+
+
+def test_the_lead_over_the_runner_up_must_itself_be_evidence_enough() -> None:
+    """A margin is relative: 0.5 of 8 m of net wall is a 4 m lead, below the 5 m floor
+    that a placement's own net evidence must reach (Freiburg 079 split 64 ways: small
+    maps' wrong accepts stood 0.43-0.50 above their rivals)."""
+    cfg = FusionConfig()
+    cell = 0.1
+
+    def stats(matched_m: float) -> PlacementStats:
+        n = matched_m / cell
+        return PlacementStats(acceptance=0.95, overlap=0.8, wall_match=0.9, matched=n,
+                              conflicts=0, quality=n)
+
+    assert decide(stats(8.0), 0.5, 10.0, cell, cfg) == (
+        "ambiguous: only 4.0 m of net wall evidence over a distinct runner-up < 5 m")
+    assert decide(stats(8.0), 0.7, 10.0, cell, cfg) == ""    # a 5.6 m lead
+    assert decide(stats(40.0), 0.45, 10.0, cell, cfg) == ""  # 18 m: the margin decides
+    assert decide(stats(40.0), 0.35, 10.0, cell, cfg).startswith("ambiguous: margin 0.350")
 
 
 def test_public_names() -> None:

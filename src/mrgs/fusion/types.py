@@ -31,7 +31,9 @@ class FusionConfig:
             (within two cells of the other map's walls) times the resolution.
         min_consistency: Lowest ``matched / (matched + conflicts)``: the share of wall
             evidence that agrees rather than lands on the other map's free space.
-        min_evidence: Least net wall evidence ``(matched - conflicts)`` in metres.
+        min_evidence: Least net wall evidence ``(matched - conflicts)`` in metres; also
+            the least lead ``E1 - E2`` of the best hypothesis over the best distinct
+            runner-up (a small map's best may stand 40 % above a rival by 2 m of wall).
         min_constraint: Least wall length (metres) constraining the translation in its
             weakest direction (point-to-line information, see
             :func:`mrgs.fusion.refine.point_to_line`): rejects straight corridors,

@@ -238,6 +238,11 @@ def decide(best: PlacementStats, margin: float, constraint: float, resolution: f
          f"weakest direction < {config.min_constraint:g} m"),
         (margin >= config.min_margin,
          f"ambiguous: margin {margin:.3f} over a distinct runner-up < {config.min_margin:g}"),
+        # The lead E1 - E2 = E1 * margin: what singles this placement out must itself
+        # be evidence enough (the net-evidence floor), not only a share of little.
+        (net * margin >= config.min_evidence,
+         f"ambiguous: only {net * margin:.1f} m of net wall evidence over a distinct "
+         f"runner-up < {config.min_evidence:g} m"),
     ]
     for ok, why in checks:
         if not ok:
