@@ -121,6 +121,10 @@ def test_replay_cuts_an_empty_stretch_to_skip_empty(caplog: pytest.LogCaptureFix
     assert [r.getMessage() for r in caplog.records] == [
         "the source's time jumps 10000 s at stamp 10001.000: replayed as 60 s (--skip-empty)"]
     assert _schedule(stamps[:5], 2.0, None)[-1] == pytest.approx(5001.0)   # as recorded
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="mrgs.node.sources"):
+        assert _schedule(stamps, 0.0, 60.0) == [0.0] * len(stamps)   # no pacing, no cut
+    assert not caplog.records
 
 
 @settings(max_examples=60, deadline=None)

@@ -287,7 +287,8 @@ def replay(items: Iterable[SourceItem], speed: float, stop: threading.Event,
     in time counts as none, and a step longer than ``max_gap`` seconds (a recording
     paused, or a clock that jumps: CSAIL's corrected log by 10,000 s, Infinite
     Corridor's by a 32-bit wrap) counts as ``max_gap``, as ``rosbag play --skip-empty``
-    does. The first such cut is logged.
+    does. The first such cut is logged (only when pacing: at ``speed <= 0`` the stamps
+    do not matter, and ``mrgs bench scale`` restamps its steady state with wall time).
     """
     elapsed = 0.0
     last: float | None = None
@@ -297,7 +298,7 @@ def replay(items: Iterable[SourceItem], speed: float, stop: threading.Event,
         if stop.is_set():
             return
         step = 0.0 if last is None else max(0.0, item.stamp - last)
-        if max_gap is not None and step > max_gap:
+        if max_gap is not None and step > max_gap and speed > 0:
             if not cuts:
                 log.warning("the source's time jumps %.0f s at stamp %.3f: replayed as "
                             "%.0f s (--skip-empty)", step, item.stamp, max_gap)
