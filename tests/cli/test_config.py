@@ -139,6 +139,10 @@ def test_mission_passes_dam_and_stream_options_to_its_robots(tmp_path: Path) -> 
                          resolved(["mission", "--skip-empty", "5"]))), "team", tmp_path / "k",
                      7000, [])
     assert resolved(cut[cut.index("robot"):]).skip_empty == 5.0
+    from mrgs.cli.node_options import SKIP_EMPTY
+    from mrgs.node.config import NodeConfig
+
+    assert resolved(["robot"]).skip_empty == SKIP_EMPTY == NodeConfig("r", "t", b"k").skip_empty
 
 
 def test_robot_builds_its_stream_config_from_the_options() -> None:

@@ -20,7 +20,8 @@ DEFAULT_RADIUS = 0.30
 __all__ = ["add_dam_stream_options", "dam_policy", "robot_passthrough", "stream_config"]
 
 
-#: Seconds of recording time past which an empty stretch of a replayed source is cut.
+#: :attr:`mrgs.node.config.NodeConfig.skip_empty`'s default, kept here so that parsing a
+#: command line does not import the node (a test checks they agree).
 SKIP_EMPTY = 60.0
 
 

@@ -329,11 +329,10 @@ class _Steps:
     def __init__(self) -> None:
         self.t0 = time.monotonic()
         self.took: dict[str, float] = {}
-        self.current = ""
 
     @contextlib.contextmanager
     def __call__(self, name: str) -> Iterator[None]:
-        self.current, t = name, time.monotonic()
+        t = time.monotonic()
         try:
             yield
         finally:

@@ -293,16 +293,16 @@ def replay(items: Iterable[SourceItem], speed: float, stop: threading.Event,
     elapsed = 0.0
     last: float | None = None
     wall0 = clock()
-    cuts = 0
+    warned = False
     for item in items:
         if stop.is_set():
             return
         step = 0.0 if last is None else max(0.0, item.stamp - last)
         if max_gap is not None and step > max_gap and speed > 0:
-            if not cuts:
+            if not warned:
                 log.warning("the source's time jumps %.0f s at stamp %.3f: replayed as "
                             "%.0f s (--skip-empty)", step, item.stamp, max_gap)
-            cuts += 1
+                warned = True
             step = max_gap
         elapsed += step
         last = item.stamp if last is None else max(last, item.stamp)
